@@ -1,0 +1,215 @@
+"""Scenario files: TOML -> frozen dataclasses, validated before SUMO starts.
+
+A scenario is one TOML file; every table is optional and every key has a default (the paper's
+study). Unknown keys, wrong types, out-of-range values and missing or malformed network files
+raise :class:`cosim.config.ConfigError` naming the field, the value and what is allowed.
+
+    name = "paper-study"
+    seed = 1
+    duration = 5400.0        # s
+    step_length = 0.1        # s
+    mode = "dil"             # "dil" (driver in the loop) or "cfm" (SUMO's IDM)
+    fcw = "none"             # shorthand for [fcw] algorithm = ...
+
+    [network]  net = "ring_2km"  lane_change = true ...
+    [fleet]    vehicles = 150
+    [population] ... (cosim.driver.population.PopulationParams)
+    [driver]   ... (cosim.driver.params.DriverParams)
+    [vehicle]  ... (cosim.dynamics.params.VehicleParams)
+    [radio]    ... (cosim.network.params.RadioParams)
+    [fcw]      ... (cosim.fcw.params.FcwParams)
+    [collisions] block_min = 10.0  block_max = 20.0 ...
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import tomllib
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Literal
+
+from cosim.config import ConfigError, check, check_range, from_dict, to_dict
+from cosim.driver.params import DriverParams
+from cosim.driver.population import PopulationParams
+from cosim.dynamics.params import VehicleParams
+from cosim.fcw.params import FcwParams
+from cosim.network.params import RadioParams
+
+REPO_ROOT = Path(__file__).resolve().parent.parent
+NETS_DIR = REPO_ROOT / "sumo_nets"
+DEFAULT_SCENARIO = Path(__file__).resolve().parent / "data" / "paper_study.toml"
+
+
+@dataclass(frozen=True)
+class NetworkParams:
+    """Which SUMO network the fleet drives on and how SUMO moves it sideways."""
+
+    net: str = "ring_2km"
+    """a network shipped in sumo_nets/ (by name) or a path to a .net.xml (relative to the scenario)"""
+    lane_change: bool = True
+    """SUMO's lane-change model (LC2013) moves vehicles between lanes; false: strategic changes only"""
+    lookahead: float = 250.0
+    """m, how far ahead SUMO is asked for a leader (>= the drivers' field of view)"""
+    route_edges: int = 60
+    """edges per random-walk route; routes are extended before a vehicle reaches their end"""
+
+    def __post_init__(self) -> None:
+        check(bool(self.net), "net", self.net, "must name a network or a .net.xml file")
+        check_range("lookahead", self.lookahead, 1.0, 10000.0)
+        check_range("route_edges", self.route_edges, 2, 100000)
+
+
+@dataclass(frozen=True)
+class FleetParams:
+    """The fleet: how many vehicles and how they start."""
+
+    vehicles: int = 150
+    """MODEL.md section 2: 150 vehicles"""
+    depart_speed: float = 0.0
+    """m/s, speed at insertion (0: everyone starts from rest, evenly spaced)"""
+
+    def __post_init__(self) -> None:
+        check_range("vehicles", self.vehicles, 1, 100000)
+        check_range("depart_speed", self.depart_speed, 0.0, 70.0)
+
+
+@dataclass(frozen=True)
+class CollisionParams:
+    """The aftermath of a crash (MODEL.md section 2)."""
+
+    block_min: float = 10.0
+    """s, shortest time the crashed vehicles stay and block the lane"""
+    block_max: float = 20.0
+    """s, longest; the time is uniform in [block_min, block_max], one draw per crash"""
+    reinsert_delay: float = 5.0
+    """s between removal and the first attempt to re-insert the driver"""
+    reinsert_gap: float = 60.0
+    """m, a re-inserted vehicle goes into the middle of the largest gap if it is at least this long"""
+
+    def __post_init__(self) -> None:
+        check_range("block_min", self.block_min, 0.0, 3600.0)
+        check(self.block_max >= self.block_min, "block_max", self.block_max,
+              f"must be >= block_min ({self.block_min:g})")
+        check_range("reinsert_delay", self.reinsert_delay, 0.0, 3600.0)
+        check_range("reinsert_gap", self.reinsert_gap, 10.0, 10000.0)
+
+
+@dataclass(frozen=True)
+class OutputParams:
+    """What a run writes besides the standard outputs."""
+
+    progress: bool = True
+    """a progress bar in simulated time on stderr"""
+    headway_every: float = 0.5
+    """s, time headway of every vehicle sampled into the histograms this often"""
+
+    def __post_init__(self) -> None:
+        check_range("headway_every", self.headway_every, 0.01, 3600.0)
+
+
+@dataclass(frozen=True)
+class Scenario:
+    """One run of cosim. Times in s."""
+
+    name: str = "paper-study"
+    seed: int = 1
+    duration: float = 5400.0
+    """s, MODEL.md section 2: 90 simulated minutes"""
+    step_length: float = 0.1
+    """s, SUMO step and driver/dynamics update"""
+    mode: Literal["dil", "cfm"] = "cfm"
+    network: NetworkParams = field(default_factory=NetworkParams)
+    fleet: FleetParams = field(default_factory=FleetParams)
+    population: PopulationParams = field(default_factory=PopulationParams)
+    driver: DriverParams = field(default_factory=DriverParams)
+    vehicle: VehicleParams = field(default_factory=VehicleParams)
+    radio: RadioParams = field(default_factory=RadioParams)
+    fcw: FcwParams = field(default_factory=FcwParams)
+    collisions: CollisionParams = field(default_factory=CollisionParams)
+    output: OutputParams = field(default_factory=OutputParams)
+    base_dir: str = ""
+    """directory relative network paths are resolved against (the scenario file's; not a TOML key)"""
+
+    def __post_init__(self) -> None:
+        check_range("seed", self.seed, 0, 2**32 - 1)
+        check_range("duration", self.duration, 0.0, 30 * 86400.0, lo_open=True)
+        check_range("step_length", self.step_length, 0.001, 1.0)
+
+    def replace(self, **changes: Any) -> Scenario:
+        return dataclasses.replace(self, **changes)
+
+    @property
+    def net_file(self) -> Path:
+        return resolve_net(self.network.net, self.base_dir)
+
+
+def resolve_net(net: str, base_dir: str = "") -> Path:
+    """Path of a network given by name (sumo_nets/NAME/NAME.net.xml) or by file path."""
+    if not net.endswith(".xml") and "/" not in net:
+        return NETS_DIR / net / f"{net}.net.xml"
+    p = Path(net).expanduser()
+    if not p.is_absolute() and base_dir:
+        p = Path(base_dir) / p
+    return p
+
+
+def validate_network(scenario: Scenario) -> None:
+    """Check that the network file exists and is a SUMO network with drivable lanes."""
+    path = scenario.net_file
+    if not path.is_file():
+        known = sorted(p.name for p in NETS_DIR.iterdir() if p.is_dir()) if NETS_DIR.is_dir() else []
+        raise ConfigError("network.net", scenario.network.net,
+                          f"no such network file ({path}); shipped networks: {', '.join(known)}")
+    import xml.etree.ElementTree as ET
+
+    try:
+        root = ET.parse(path).getroot()
+    except ET.ParseError as err:
+        raise ConfigError("network.net", str(path), f"is not well-formed XML ({err})") from None
+    if root.tag != "net":
+        raise ConfigError("network.net", str(path),
+                          f"is not a SUMO network (root element <{root.tag}>, expected <net>)")
+    lanes = [ln for e in root.iter("edge") if e.get("function") != "internal" for ln in e.iter("lane")]
+    if not lanes:
+        raise ConfigError("network.net", str(path), "has no drivable lanes")
+
+
+def scenario_from_dict(data: dict[str, Any], base_dir: str | Path = "") -> Scenario:
+    """Build and validate a :class:`Scenario` from a TOML-shaped dict."""
+    data = dict(data)
+    if "base_dir" in data:
+        raise ConfigError("base_dir", data["base_dir"], "is not a scenario key")
+    if isinstance(data.get("fcw"), str):
+        data["fcw"] = {"algorithm": data["fcw"]}
+    sc = from_dict(Scenario, data)
+    sc = dataclasses.replace(sc, base_dir=str(base_dir))
+    validate_network(sc)
+    return sc
+
+
+def load_scenario(path: str | Path | None = None) -> Scenario:
+    """Load a scenario TOML file (the packaged paper study when ``path`` is None)."""
+    p = Path(path) if path is not None else DEFAULT_SCENARIO
+    if not p.is_file():
+        raise ConfigError("scenario", str(p), "no such file")
+    try:
+        with p.open("rb") as f:
+            data = tomllib.load(f)
+    except tomllib.TOMLDecodeError as err:
+        raise ConfigError("scenario", str(p), f"is not valid TOML ({err})") from None
+    return scenario_from_dict(data, base_dir=p.resolve().parent)
+
+
+def scenario_to_dict(sc: Scenario) -> dict[str, Any]:
+    d = to_dict(sc)
+    d.pop("base_dir", None)
+    d["network"]["net"] = str(sc.net_file) if sc.base_dir or "/" in sc.network.net else sc.network.net
+    return d
+
+
+def dump_scenario(sc: Scenario) -> str:
+    """The scenario as TOML text (what ``scenario.toml`` in a run directory holds)."""
+    import tomli_w
+
+    return tomli_w.dumps(scenario_to_dict(sc))

@@ -1,0 +1,119 @@
+"""Lane geometry of a SUMO network as arrays: lane position -> x, y, heading, curvature in numpy.
+
+Reading x, y and the angle of every vehicle from SUMO costs about as much as SUMO's own step
+(PERFORMANCE.md); the lane shapes are static, so cosim reads them once with sumolib and derives the
+pose of all vehicles from (lane, lane position) with one ``searchsorted``.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+_BIG = 1.0e7  # m, key offset between lanes in the concatenated position index (> any lane length)
+
+
+@dataclass(frozen=True)
+class LaneTable:
+    """Static lane data, one row per lane (internal junction lanes included)."""
+
+    ids: tuple[str, ...]
+    edge: tuple[str, ...]
+    index_in_edge: np.ndarray  # (L,) int
+    length: np.ndarray  # (L,) m, SUMO's lane length (lane positions run 0..length)
+    speed: np.ndarray  # (L,) m/s, speed limit
+    allows_passenger: np.ndarray  # (L,) bool
+    internal: np.ndarray  # (L,) bool, junction-internal lane
+    # concatenated shapes
+    key: np.ndarray  # (P,) lane * _BIG + distance along the shape of each shape point
+    px: np.ndarray  # (P,) m
+    py: np.ndarray  # (P,) m
+    seg_heading: np.ndarray  # (P,) rad, heading of the segment starting at that point
+    seg_curvature: np.ndarray  # (P,) 1/m, curvature of that segment (left turn > 0)
+    shape_scale: np.ndarray  # (L,) shape length / lane length
+
+    def index(self) -> dict[str, int]:
+        return {lane_id: i for i, lane_id in enumerate(self.ids)}
+
+    def pose(self, lane: np.ndarray, pos: np.ndarray) -> tuple[np.ndarray, ...]:
+        """x, y, heading (rad, CCW from +x) and curvature (1/m) at lane positions, (n,) each."""
+        k = lane * _BIG + pos * self.shape_scale[lane]
+        j = np.searchsorted(self.key, k, side="right") - 1
+        d = k - self.key[j]
+        h = self.seg_heading[j]
+        return self.px[j] + d * np.cos(h), self.py[j] + d * np.sin(h), h, self.seg_curvature[j]
+
+
+def _wrap(a: np.ndarray) -> np.ndarray:
+    return (a + np.pi) % (2 * np.pi) - np.pi
+
+
+def read_lanes(net_file: str | Path) -> LaneTable:
+    """Read every lane of ``net_file`` into a :class:`LaneTable`."""
+    import sumolib  # imported here: importing cosim needs no SUMO
+
+    net = sumolib.net.readNet(str(net_file), withInternal=True)
+    ids, edges, idx, length, speed, allows, internal = [], [], [], [], [], [], []
+    keys, pxs, pys, hs, ks, scale = [], [], [], [], [], []
+    lanes = [lane for e in net.getEdges(withInternal=True) for lane in e.getLanes()]
+    for li, lane in enumerate(lanes):
+        e = lane.getEdge()
+        ids.append(lane.getID())
+        edges.append(e.getID())
+        idx.append(lane.getIndex())
+        length.append(lane.getLength())
+        speed.append(lane.getSpeed())
+        allows.append(lane.allows("passenger"))
+        internal.append(e.getFunction() == "internal")
+        shape = np.asarray(lane.getShape(), dtype=float)[:, :2]
+        if len(shape) < 2:
+            shape = np.vstack([shape, shape + [1e-3, 0.0]])
+        seg = np.diff(shape, axis=0)
+        seg_len = np.hypot(seg[:, 0], seg[:, 1])
+        seg_len = np.where(seg_len > 0, seg_len, 1e-9)
+        h = np.arctan2(seg[:, 1], seg[:, 0])
+        # curvature at interior vertices: turning angle over the mean of the adjacent lengths
+        turn = _wrap(np.diff(h))
+        kv = turn / (0.5 * (seg_len[:-1] + seg_len[1:]))
+        kv = np.concatenate([kv[:1], kv, kv[-1:]]) if kv.size else np.zeros(2)
+        k_seg = 0.5 * (kv[:-1] + kv[1:])
+        cum = np.concatenate([[0.0], np.cumsum(seg_len)])
+        shape_len = cum[-1]
+        keys.append(li * _BIG + cum[:-1])
+        pxs.append(shape[:-1, 0])
+        pys.append(shape[:-1, 1])
+        hs.append(h)
+        ks.append(k_seg)
+        scale.append(shape_len / lane.getLength() if lane.getLength() > 0 else 1.0)
+    return LaneTable(
+        ids=tuple(ids),
+        edge=tuple(edges),
+        index_in_edge=np.asarray(idx),
+        length=np.asarray(length),
+        speed=np.asarray(speed),
+        allows_passenger=np.asarray(allows),
+        internal=np.asarray(internal),
+        key=np.concatenate(keys),
+        px=np.concatenate(pxs),
+        py=np.concatenate(pys),
+        seg_heading=np.concatenate(hs),
+        seg_curvature=np.concatenate(ks),
+        shape_scale=np.asarray(scale),
+    )
+
+
+def successor_edges(net_file: str | Path) -> dict[str, list[str]]:
+    """Edge id -> ids of the normal edges reachable from it (for random-walk routes)."""
+    import sumolib
+
+    net = sumolib.net.readNet(str(net_file))
+    out: dict[str, list[str]] = {}
+    for e in net.getEdges():
+        if not e.allows("passenger"):
+            continue
+        out[e.getID()] = sorted(
+            {s.getID() for s in e.getOutgoing() if s.allows("passenger") and s.getID() != e.getID()}
+        )
+    return out

@@ -1,0 +1,68 @@
+"""Build the 2 km closed ring: plain node/edge XML -> netconvert -> ring_2km.net.xml.
+
+Four quarter-circle edges (500 m each along the polyline) with a smooth circular shape, three lanes
+(README: "Why three lanes"), no internal junction links so that the lane lengths add up to exactly
+2,000 m and a vehicle passes from one edge to the next without a junction lane in between.
+Run:  python sumo_nets/ring_2km/build.py   (uses netconvert from the eclipse-sumo wheel)
+"""
+
+from __future__ import annotations
+
+import math
+import subprocess
+import sys
+from pathlib import Path
+
+HERE = Path(__file__).resolve().parent
+CIRCUMFERENCE = 2000.0  # m, MODEL.md section 2
+N_EDGES = 4
+POINTS_PER_EDGE = 45  # shape points per quarter: 2 degrees apart, polyline within 0.01 % of the arc
+LANES = 3
+LANE_WIDTH = 3.5  # m, typical motorway lane
+SPEED_LIMIT = 29.06  # m/s = 65 mph, the posted limit on I-80 Emeryville (NGSIM site)
+
+
+def polyline_radius() -> float:
+    """Radius whose inscribed polyline (N_EDGES * POINTS_PER_EDGE segments) is CIRCUMFERENCE long."""
+    m = N_EDGES * POINTS_PER_EDGE
+    return CIRCUMFERENCE / (2 * m * math.sin(math.pi / m))
+
+
+def write_plain(prefix: Path) -> None:
+    r = polyline_radius()
+    nodes, edges = [], []
+    for k in range(N_EDGES):
+        a = 2 * math.pi * k / N_EDGES
+        nodes.append(f'  <node id="n{k}" x="{r * math.cos(a):.6f}" y="{r * math.sin(a):.6f}" '
+                     f'type="priority"/>')
+    for k in range(N_EDGES):
+        pts = []
+        for j in range(POINTS_PER_EDGE + 1):
+            a = 2 * math.pi * (k + j / POINTS_PER_EDGE) / N_EDGES
+            pts.append(f"{r * math.cos(a):.6f},{r * math.sin(a):.6f}")
+        edges.append(f'  <edge id="e{k}" from="n{k}" to="n{(k + 1) % N_EDGES}" numLanes="{LANES}" '
+                     f'speed="{SPEED_LIMIT}" width="{LANE_WIDTH}" shape="{" ".join(pts)}"/>')
+    prefix.with_suffix(".nod.xml").write_text("<nodes>\n" + "\n".join(nodes) + "\n</nodes>\n")
+    prefix.with_suffix(".edg.xml").write_text("<edges>\n" + "\n".join(edges) + "\n</edges>\n")
+
+
+def main() -> int:
+    import sumo  # the eclipse-sumo wheel
+
+    prefix = HERE / "ring_2km"
+    write_plain(prefix)
+    netconvert = Path(sumo.SUMO_HOME) / "bin" / "netconvert"
+    cmd = [
+        str(netconvert),
+        "--node-files", str(prefix.with_suffix(".nod.xml")),
+        "--edge-files", str(prefix.with_suffix(".edg.xml")),
+        "--no-internal-links", "true",
+        "--no-turnarounds", "true",
+        "--offset.disable-normalization", "true",
+        "--output-file", str(HERE / "ring_2km.net.xml"),
+    ]
+    return subprocess.call(cmd)
+
+
+if __name__ == "__main__":
+    sys.exit(main())
