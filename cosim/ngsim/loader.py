@@ -205,7 +205,7 @@ def _from_ngsim(raw: pd.DataFrame, k: float) -> tuple[pd.DataFrame, list[str]]:
     own = own.drop_duplicates(["vehicle", "frame"], keep="first")  # a 1:1 join keeps row order
     key = pd.DataFrame({"vehicle": lead, "frame": frame})
     joined = key.merge(own, on=["vehicle", "frame"], how="left")  # keeps left order
-    y_leader = joined["y"].to_numpy(float)
+    y_leader = joined["y"].to_numpy(float, copy=True)
     len_leader = joined["length"].to_numpy(float)
     y_leader[lead == 0] = np.nan
     if "space_headway" in raw:
