@@ -1,0 +1,23 @@
+"""Forward collision warning: pure vectorised algorithms (FCW.md) behind a registry.
+
+``registry.get(name)(R, vF, aF, vL, aL, params)`` evaluates an algorithm for all hosts;
+``registry.evaluator(fcw_params)`` binds the scenario's selection; ``AlertEpisodes`` decides which
+alerts are new warnings (hold-off).
+"""
+
+from cosim.fcw import algorithms, registry
+from cosim.fcw.episodes import AlertEpisodes
+from cosim.fcw.params import FcwParams, WarningRuleParams
+from cosim.fcw.registry import evaluator, get, names, register
+
+__all__ = [
+    "AlertEpisodes",
+    "FcwParams",
+    "WarningRuleParams",
+    "algorithms",
+    "evaluator",
+    "get",
+    "names",
+    "register",
+    "registry",
+]
