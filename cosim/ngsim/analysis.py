@@ -281,6 +281,8 @@ class Analysis:
     """s, median time a driver is observed"""
     other_headway: dict = field(default_factory=dict)
     """the other headway definition's per-driver summary (mean, gamma k and theta), if computable"""
+    unsmoothed: dict = field(default_factory=dict)
+    """alpha/beta ranges per class from the accelerations as recorded (no moving average)"""
 
 
 def smooth(traj: pd.DataFrame, params: AnalysisParams) -> pd.DataFrame:
@@ -480,6 +482,15 @@ def analyze_frame(traj: pd.DataFrame, params: AnalysisParams | None = None) -> A
                     ko, to, params.aggressive_below, params.conservative_above)],
             }
 
+    a_raw = traj["a"].to_numpy(float)  # smooth() keeps the row order
+    unsmoothed = {}
+    for c in range(3):
+        st = _class_stats(
+            CLASSES[c], int((cls == c).sum()), a_raw[moving & (frame_cls == c) & np.isfinite(a_raw)],
+            params.percentiles,
+        )
+        unsmoothed[CLASSES[c]] = {"alpha": list(st.alpha), "beta": list(st.beta)}
+
     first = sm.groupby("driver")["frame"].agg(["min", "max"])
     duration = float(np.median((first["max"] - first["min"] + 1).to_numpy() * FRAME_S))
     valid = np.isfinite(tau)
@@ -499,6 +510,7 @@ def analyze_frame(traj: pd.DataFrame, params: AnalysisParams | None = None) -> A
         mean_speed_valid=float(v[valid].mean()),
         median_driver_duration=duration,
         other_headway=other,
+        unsmoothed=unsmoothed,
     )
 
 
