@@ -79,7 +79,7 @@ def travel(v0, a, t):
     v0 = np.asarray(v0, dtype=float)
     a = np.asarray(a, dtype=float)
     t = np.asarray(t, dtype=float)
-    with np.errstate(divide="ignore", invalid="ignore"):
+    with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
         t_stop = np.where(a < 0.0, v0 / np.where(a < 0.0, -a, 1.0), np.inf)
     te = np.minimum(t, t_stop)
     s = v0 * te + 0.5 * a * te * te
@@ -132,7 +132,7 @@ def camp_warning_range(R, vF, aF, vL, aL, params: CampParams) -> np.ndarray:
     d_req = camp_required_decel(closing, aL, vL > params.moving_speed, params)
     Dh = np.maximum(-d_req, params.min_decel)
     DL = np.maximum(-aL, 0.0)
-    with np.errstate(divide="ignore", invalid="ignore"):
+    with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
         stop_host = vFp * vFp / (2.0 * Dh)
         dd = Dh - DL
         equal_bor = closing * closing / (2.0 * np.where(dd > 0.0, dd, 1.0))
@@ -188,7 +188,7 @@ def nhtsa_miss_distance(R, vF, aF, vL, aL, params: NhtsaParams, decel=None) -> n
     A = np.broadcast_to(np.asarray(params.decel if decel is None else decel, float), R.shape)
     td = np.where(aF <= -params.braking_decel, params.delay_braking, params.delay)
     inf = np.inf
-    with np.errstate(divide="ignore", invalid="ignore"):
+    with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
         # stopping times in phase 1 (own acceleration)
         tsF1 = np.where(aF < 0.0, vF / np.where(aF < 0.0, -aF, 1.0), inf)
         tsL = np.where(aL < 0.0, vL / np.where(aL < 0.0, -aL, 1.0), inf)
@@ -253,7 +253,7 @@ def knipling_warning_range(R, vF, aF, vL, aL, params: KniplingParams) -> np.ndar
     valid, R, vF, aF, vL, aL = _inputs(R, vF, aF, vL, aL)
     DL = np.maximum(-aL, 0.0)
     lead_term_on = (vL >= params.stopped_speed) & (DL > 0.0)
-    with np.errstate(divide="ignore", invalid="ignore"):
+    with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
         lead_term = np.where(lead_term_on, vL * vL / (2.0 * np.where(DL > 0.0, DL, 1.0)), 0.0)
     rw = vF * params.delay + vF * vF / (2.0 * params.host_decel) - lead_term
     rw = np.clip(rw, 0.0, params.max_range)

@@ -1,0 +1,130 @@
+"""Registry, scenario parameters and alert episodes."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import pytest
+
+from cosim.config import ConfigError, from_dict, to_dict
+from cosim.fcw import AlertEpisodes, FcwParams, registry
+from cosim.fcw import params as p
+
+BUILTINS = {"none", "camp", "camp-alt", "nhtsa", "nhtsa-early", "nhtsa-intermediate",
+            "nhtsa-imminent", "knipling", "honda", "mazda"}
+
+
+def test_builtin_names():
+    assert BUILTINS <= set(registry.names())
+    assert list(registry.names()) == sorted(registry.names())
+
+
+def test_unknown_name_lists_known():
+    with pytest.raises(registry.UnknownAlgorithmError) as err:
+        registry.get("camp2")
+    msg = str(err.value)
+    assert "'camp2'" in msg
+    for name in BUILTINS:
+        assert name in msg
+
+
+def test_duplicate_refused():
+    with pytest.raises(ValueError, match="already registered.*camp"):
+        registry.register("camp", lambda *a: None, p.CampParams)
+
+
+def test_bad_registrations_refused():
+    with pytest.raises(TypeError, match="callable"):
+        registry.register("x-bad", 3, p.CampParams)
+    with pytest.raises(TypeError, match="dataclass"):
+        registry.register("x-bad", lambda *a: None, dict)
+    with pytest.raises(TypeError, match="default"):
+        registry.register("x-bad", lambda *a: None, p.CampParams, default=p.KniplingParams())
+    with pytest.raises(ValueError, match="non-empty"):
+        registry.register(" ", lambda *a: None, p.CampParams)
+    assert "x-bad" not in registry.names()
+
+
+@dataclass(frozen=True)
+class TtcParams:
+    ttc_min: float = 3.0  # s
+
+
+def ttc_rule(R, vF, aF, vL, aL, params):
+    closing = np.asarray(vF) - np.asarray(vL)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        return (closing > 0) & (np.asarray(R) / closing <= params.ttc_min)
+
+
+def test_user_algorithm_as_documented():
+    registry.register("ttc-3s", ttc_rule, TtcParams)
+    try:
+        fcw = from_dict(FcwParams, {"algorithm": "ttc-3s"})
+        f = registry.evaluator(fcw)
+        out = f(np.array([29.0, 31.0, np.nan]), np.array([20.0] * 3), 0.0,
+                np.array([10.0] * 3), 0.0)
+        assert out.tolist() == [True, False, False]
+        assert fcw.params_for() == TtcParams()
+    finally:
+        registry.unregister("ttc-3s")
+    with pytest.raises(ConfigError, match="registered FCW algorithms"):
+        FcwParams(algorithm="ttc-3s")
+
+
+def test_fcw_params_toml_tables_keep_setting_defaults():
+    fcw = from_dict(FcwParams, {"algorithm": "nhtsa-early", "nhtsa_early": {"delay": 1.2},
+                                "camp_alt": {"delay": 1.0}})
+    assert fcw.params_for().decel == pytest.approx(0.32 * 9.80665)
+    assert fcw.params_for().delay == 1.2
+    assert fcw.params_for("nhtsa-imminent").decel == pytest.approx(0.55 * 9.80665)
+    assert fcw.camp_alt.coefficients == "g"
+    assert fcw.params_for("camp").coefficients == "ft"
+    # round trip
+    assert from_dict(FcwParams, to_dict(fcw)) == fcw
+
+
+def test_fcw_params_validation():
+    with pytest.raises(ConfigError, match="fcw.algorithm") as err:
+        from_dict(FcwParams, {"algorithm": "nope"}, "fcw")
+    assert "nhtsa-early" in str(err.value)
+    with pytest.raises(ConfigError, match="period"):
+        FcwParams(period=0.0)
+    with pytest.raises(ConfigError, match="fcw.nhtsa_early.decel"):
+        from_dict(FcwParams, {"nhtsa_early": {"decel": -1.0}}, "fcw")
+    with pytest.raises(ConfigError, match="coefficients"):
+        from_dict(FcwParams, {"camp": {"coefficients": "si"}})
+    with pytest.raises(ConfigError, match="ttc_threshold"):
+        p.WarningRuleParams(ttc_threshold=0.0)
+
+
+def test_evaluator_levels_become_alerts():
+    f = registry.evaluator(FcwParams(algorithm="nhtsa"))
+    out = f(np.array([1.0, 500.0]), np.array([20.0, 20.0]), 0.0, 0.0, 0.0)
+    assert out.dtype == bool
+    assert out.tolist() == [True, False]
+    f = registry.evaluator(FcwParams())
+    assert not f(np.array([0.0]), np.array([30.0]), 0.0, 0.0, 0.0).any()
+
+
+def test_episodes_holdoff():
+    ep = AlertEpisodes(2, holdoff=0.3)
+    seq = [  # (alert host0, alert host1)
+        (1, 0), (1, 1), (0, 1), (1, 0), (0, 0), (0, 0), (0, 0), (1, 0), (1, 1)]
+    new = [ep.update(0.1 * k, np.array(a, bool)).tolist() for k, a in enumerate(seq)]
+    # host 0: new at 0; flicker off at 0.2 (< 0.3 s) keeps the episode; off from 0.4, at 0.7
+    # it has been off 0.3 s -> episode over, new warning at 0.7
+    assert [n[0] for n in new] == [True, False, False, False, False, False, False, True, False]
+    # host 1: new at 0.1; off from 0.3; at 0.8 off 0.5 s -> new
+    assert [n[1] for n in new] == [False, True, False, False, False, False, False, False, True]
+
+
+def test_episodes_zero_holdoff_counts_every_rising_edge_and_reset():
+    ep = AlertEpisodes(1, holdoff=0.0)
+    got = [bool(ep.update(0.1 * k, np.array([a], bool))[0]) for k, a in
+           enumerate([1, 1, 0, 1, 1])]
+    assert got == [True, False, False, True, False]
+    ep.reset([0])
+    assert ep.update(0.6, np.array([True]))[0]
+    with pytest.raises(ValueError, match="holdoff"):
+        AlertEpisodes(1, -1.0)
