@@ -1,10 +1,134 @@
-"""Parameters of cosim.driver (placeholder: the owner of cosim/driver replaces this file)."""
+"""Parameters of the driver model (MODEL.md section 4): delays, vision, distraction, controller.
+
+Every field has a default, SI units and a source; where MODEL.md leaves a value open it is our
+choice and the module docstrings of :mod:`cosim.driver.model`, :mod:`cosim.driver.fuzzy` and
+:mod:`cosim.driver.distraction` say why.
+"""
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
+
+from cosim.config import check, check_range
+
+CLASS_NAMES = ("aggressive", "normal", "conservative")
+"""Driver classes in the order of the population's integer codes 0, 1, 2."""
+
+
+@dataclass(frozen=True)
+class FuzzyClassParams:
+    """Membership functions of one driver class's fuzzy pedal controller (MODEL.md 4.2).
+
+    Both variables live on [-1, 1]. Seven terms NB NM NS ZE PS PM PB, symmetric about zero,
+    triangular with their feet on the neighbouring centres; NB and PB of the input are
+    shoulders (membership 1 beyond the outer centre up to the universe edge).
+
+    ``input_centers`` are the centres of PS, PM, PB of the normalised acceleration error
+    (NS, NM, NB mirrored); ``output_centers`` those of the normalised pedal rate. Input centres
+    closer to zero make the control curve steeper (the driver reacts strongly to small errors).
+    Our choice (the paper gives no numbers): see :mod:`cosim.driver.fuzzy`.
+    """
+
+    input_centers: tuple[float, float, float] = (0.2, 0.45, 0.8)
+    """centres of PS, PM, PB of Delta_a / a_max (or / b_max when negative), dimensionless"""
+    output_centers: tuple[float, float, float] = (1 / 3, 2 / 3, 1.0)
+    """centres of PS, PM, PB of the normalised pedal rate, dimensionless"""
+
+    def __post_init__(self) -> None:
+        for name in ("input_centers", "output_centers"):
+            c = getattr(self, name)
+            check(
+                len(c) == 3 and 0.0 < c[0] < c[1] < c[2] <= 1.0,
+                name,
+                list(c),
+                "must be three increasing centres [small, medium, big] with 0 < small and big <= 1",
+            )
+
+
+def _aggressive() -> FuzzyClassParams:
+    return FuzzyClassParams(input_centers=(0.1, 0.25, 0.5))
+
+
+def _normal() -> FuzzyClassParams:
+    return FuzzyClassParams(input_centers=(0.2, 0.45, 0.8))
+
+
+def _conservative() -> FuzzyClassParams:
+    return FuzzyClassParams(input_centers=(0.3, 0.65, 1.0))
 
 
 @dataclass(frozen=True)
 class DriverParams:
-    """Placeholder; every field needs a default, SI units and a source."""
+    """Driver-in-the-loop parameters shared by all drivers (per-driver values: the population)."""
+
+    reaction_time: float = 1.4
+    """s, perception-reaction delay: the driver acts on the scene perceived this long ago
+    (MODEL.md 4.3, the paper's value). Rounded to a whole number of simulation steps."""
+    alert_reaction_time: float = 1.3
+    """s, from an FCW alert to full braking (MODEL.md 4.3, the paper's value)"""
+    pedal_switch_time: float = 0.2
+    """s, foot moving from throttle to brake or back: neither pedal acts (MODEL.md 4.3)"""
+    accel_filter_window: float = 0.5
+    """s, moving-average window on the measured acceleration (MODEL.md 4.2 suggests 0.5 s)"""
+    attentive_range: float = 150.0
+    """m, how far an attentive driver sees the leader (MODEL.md 4.4 suggests 150 m)"""
+    distracted_range: float = 5.0
+    """m, vision range while eyes are off the road (our choice: "a few metres", MODEL.md 4.4)"""
+    distracted_fraction: float = 0.03
+    """stationary share of drivers distracted at any moment (the paper's 3 %)"""
+    distraction_mean_duration: float = 3.0
+    """s, mean eyes-off-road episode (ours; glances > 2 s raise crash risk, Klauer et al. 2006)"""
+    distraction_min_duration: float = 1.0
+    """s, shortest episode: episodes are min + exponential (ours, see distraction module)"""
+    alert_ends_distraction: bool = True
+    """an FCW alert brings the eyes back to the road at once (ours)"""
+    pedal_rate_max: float = 1.5
+    """1/s, pedal rate per unit fuzzy output: full travel 0 -> 1 in 0.75 s at the curve's
+    peak 0.89 (ours; emergency braking bypasses it: pedal -1 at once)"""
+    kp: float = 0.3
+    """1/s, proportional gain of the PD term: pedal rate per unit normalised error (ours)"""
+    kd: float = 0.4
+    """dimensionless, derivative gain: pedal rate per unit rate of normalised error (ours)"""
+    emergency_min_duration: float = 1.0
+    """s, full braking lasts at least this long before the exit rule is checked (ours)"""
+    stop_speed: float = 0.1
+    """m/s, below this the vehicle counts as stopped (emergency exit, ours)"""
+    fuzzy_resolution: int = 2001
+    """points of the sampled control curve and of the skfuzzy universes on [-1, 1]"""
+    fuzzy_aggressive: FuzzyClassParams = field(default_factory=_aggressive)
+    fuzzy_normal: FuzzyClassParams = field(default_factory=_normal)
+    fuzzy_conservative: FuzzyClassParams = field(default_factory=_conservative)
+
+    def __post_init__(self) -> None:
+        check_range("reaction_time", self.reaction_time, 0.0, 10.0)
+        check_range("alert_reaction_time", self.alert_reaction_time, 0.0, 10.0)
+        check_range("pedal_switch_time", self.pedal_switch_time, 0.0, 2.0)
+        check_range("accel_filter_window", self.accel_filter_window, 0.0, 10.0)
+        check_range("attentive_range", self.attentive_range, 0.0, 10_000.0, lo_open=True)
+        check_range("distracted_range", self.distracted_range, 0.0, 10_000.0)
+        check(
+            self.distracted_range <= self.attentive_range,
+            "distracted_range",
+            self.distracted_range,
+            f"must be <= attentive_range ({self.attentive_range:g})",
+        )
+        check_range("distracted_fraction", self.distracted_fraction, 0.0, 1.0, hi_open=True)
+        check_range("distraction_mean_duration", self.distraction_mean_duration, 0.0, 600.0,
+                    lo_open=True)
+        check_range("distraction_min_duration", self.distraction_min_duration, 0.0,
+                    self.distraction_mean_duration)
+        check_range("pedal_rate_max", self.pedal_rate_max, 0.0, 100.0, lo_open=True)
+        check_range("kp", self.kp, 0.0, 100.0)
+        check_range("kd", self.kd, 0.0, 10.0)
+        check_range("emergency_min_duration", self.emergency_min_duration, 0.0, 60.0)
+        check_range("stop_speed", self.stop_speed, 0.0, 5.0)
+        check(
+            isinstance(self.fuzzy_resolution, int) and 101 <= self.fuzzy_resolution <= 100_001,
+            "fuzzy_resolution",
+            self.fuzzy_resolution,
+            "must be an integer in [101, 100001]",
+        )
+
+    def fuzzy_class(self, code: int) -> FuzzyClassParams:
+        """Membership functions of class ``code`` (0 aggressive, 1 normal, 2 conservative)."""
+        return (self.fuzzy_aggressive, self.fuzzy_normal, self.fuzzy_conservative)[code]
