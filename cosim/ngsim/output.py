@@ -298,7 +298,8 @@ def comparison_markdown(res: Analysis, pop: PopulationParams) -> str:
             "(smaller k) and pushes drivers into the outer classes."
             if res.median_driver_duration < 20
             else "(car-following pairs over the ~500 m section). Longer windows average out "
-            "fluctuations, which narrows the distribution of driver means (larger k)."
+            "fluctuations, which narrows the distribution of driver means (larger k than a "
+            "short window of the same traffic would give)."
         )
     )
     if res.format == "emd":

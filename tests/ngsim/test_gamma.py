@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 from scipy import stats
 
 from cosim.ngsim.analysis import AnalysisParams, analyze_frame, fit_with_bootstrap, gamma_mle
@@ -13,6 +15,13 @@ from cosim.ngsim.loader import load
 COIFMAN = "i80_0400-0415_coifman_li_2017_reextracted.csv.gz"
 PAIRS = "i80_cf_pairs_teryzh_reconstructed.csv.gz"
 EMD = "i80_0400-0415_emd_cf_pairs_durraniu_metric.csv.gz"
+
+
+@pytest.fixture(scope="module")
+def real_means(ngsim_dir):
+    """Per-driver mean headways (s) of the Coifman & Li file."""
+    res = analyze_frame(load(ngsim_dir / COIFMAN), AnalysisParams(bootstrap=0))
+    return res.drivers["mean_headway"].to_numpy()
 
 
 @pytest.mark.parametrize("name", [COIFMAN, PAIRS])
@@ -62,3 +71,26 @@ def test_recovers_known_gamma(shape, scale):
     fit = fit_with_bootstrap(x, AnalysisParams(bootstrap=200), rng)
     assert fit.shape_ci[0] < shape < fit.shape_ci[1]
     assert fit.scale_ci[0] < scale < fit.scale_ci[1]
+
+
+@settings(max_examples=25, deadline=None)
+@given(c=st.floats(0.05, 20.0))
+def test_mle_is_scale_equivariant_on_real_data(real_means, c):
+    """Fitting c*x gives the same shape and c times the scale (a unit change is a unit change)."""
+    k, theta, _ = gamma_mle(real_means)
+    kc, thetac, conv = gamma_mle(c * real_means)
+    assert conv
+    assert kc == pytest.approx(k, rel=1e-8)
+    assert thetac == pytest.approx(c * theta, rel=1e-8)
+
+
+def test_derived_population_samples_with_the_fitted_shares(ngsim_dir):
+    """The lead's sampler accepts the derived population and reproduces its class shares."""
+    from cosim.driver.population import sample_population
+    from cosim.ngsim import analyze
+
+    res = analyze(ngsim_dir / COIFMAN, bootstrap=0)
+    pop = sample_population(20_000, res.population, 30.0, np.random.default_rng(1))
+    shares = np.bincount(pop.cls, minlength=3) / pop.n
+    np.testing.assert_allclose(shares, res.analysis.ratios_fitted, atol=0.015)
+    assert np.all(pop.alpha[pop.cls == 0] <= res.population.aggressive.alpha[1])
