@@ -23,6 +23,7 @@ raise :class:`cosim.config.ConfigError` naming the field, the value and what is 
 
 from __future__ import annotations
 
+import copy
 import dataclasses
 import tomllib
 from dataclasses import dataclass, field
@@ -188,23 +189,59 @@ def scenario_from_dict(data: dict[str, Any], base_dir: str | Path = "") -> Scena
     return sc
 
 
-def load_scenario(path: str | Path | None = None) -> Scenario:
-    """Load a scenario TOML file (the packaged paper study when ``path`` is None)."""
-    p = Path(path) if path is not None else DEFAULT_SCENARIO
+def read_toml(path: str | Path) -> dict[str, Any]:
+    p = Path(path)
     if not p.is_file():
         raise ConfigError("scenario", str(p), "no such file")
     try:
         with p.open("rb") as f:
-            data = tomllib.load(f)
+            return tomllib.load(f)
     except tomllib.TOMLDecodeError as err:
         raise ConfigError("scenario", str(p), f"is not valid TOML ({err})") from None
-    return scenario_from_dict(data, base_dir=p.resolve().parent)
+
+
+def apply_overrides(data: dict[str, Any], overrides: dict[str, Any]) -> dict[str, Any]:
+    """A copy of ``data`` with dotted keys (``"fleet.vehicles"``) set to new values."""
+    out = copy.deepcopy(data)
+    for key, value in overrides.items():
+        node = out
+        parts = key.split(".")
+        for part in parts[:-1]:
+            nxt = node.get(part)
+            if isinstance(nxt, str) and part == "fcw":
+                nxt = {"algorithm": nxt}
+            if not isinstance(nxt, dict):
+                nxt = {}
+            node[part] = nxt
+            node = nxt
+        node[parts[-1]] = value
+    return out
+
+
+def load_scenario(path: str | Path | None = None, overrides: dict[str, Any] | None = None) -> Scenario:
+    """Load a scenario TOML file (the packaged paper study when ``path`` is None).
+
+    ``overrides`` maps dotted keys to values (command-line options, sweeps); they are validated
+    like the file's own values.
+    """
+    p = Path(path) if path is not None else DEFAULT_SCENARIO
+    data = read_toml(p)
+    if overrides:
+        data = apply_overrides(data, overrides)
+    # paths given on the command line are relative to the working directory, not the file
+    base = p.resolve().parent
+    if overrides and "network.net" in overrides:
+        net = str(overrides["network.net"])
+        if net.endswith(".xml") or "/" in net:
+            data["network"]["net"] = str(Path(net).expanduser().resolve())
+    return scenario_from_dict(data, base_dir=base)
 
 
 def scenario_to_dict(sc: Scenario) -> dict[str, Any]:
     d = to_dict(sc)
     d.pop("base_dir", None)
-    d["network"]["net"] = str(sc.net_file) if sc.base_dir or "/" in sc.network.net else sc.network.net
+    net = sc.network.net
+    d["network"]["net"] = str(sc.net_file) if net.endswith(".xml") or "/" in net else net
     return d
 
 

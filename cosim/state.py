@@ -25,6 +25,7 @@ class FleetState:
 
     n: int
     active: np.ndarray = field(init=False)  # bool: the vehicle is on the network
+    pending: np.ndarray = field(init=False)  # bool: added to SUMO, waiting for its insertion
     wrecked: np.ndarray = field(init=False)  # bool: crashed, blocking, waiting for removal
     lane: np.ndarray = field(init=False)  # int: index into the bridge's lane table, -1 inactive
     pos: np.ndarray = field(init=False)  # m, front bumper along the lane
@@ -43,6 +44,7 @@ class FleetState:
     def __post_init__(self) -> None:
         n = self.n
         self.active = np.zeros(n, bool)
+        self.pending = np.zeros(n, bool)
         self.wrecked = np.zeros(n, bool)
         self.lane = np.full(n, -1, np.int64)
         self.pos = np.full(n, np.nan)

@@ -32,18 +32,36 @@ class LaneTable:
     py: np.ndarray  # (P,) m
     seg_heading: np.ndarray  # (P,) rad, heading of the segment starting at that point
     seg_curvature: np.ndarray  # (P,) 1/m, curvature of that segment (left turn > 0)
+    seg_length: np.ndarray  # (P,) m
     shape_scale: np.ndarray  # (L,) shape length / lane length
 
     def index(self) -> dict[str, int]:
         return {lane_id: i for i, lane_id in enumerate(self.ids)}
 
-    def pose(self, lane: np.ndarray, pos: np.ndarray) -> tuple[np.ndarray, ...]:
-        """x, y, heading (rad, CCW from +x) and curvature (1/m) at lane positions, (n,) each."""
-        k = lane * _BIG + pos * self.shape_scale[lane]
+    def point(self, lane: np.ndarray, pos: np.ndarray) -> tuple[np.ndarray, ...]:
+        """x, y on the lane's polyline, segment index, at lane positions, (n,) each."""
+        k = lane * _BIG + np.clip(pos, 0.0, None) * self.shape_scale[lane]
         j = np.searchsorted(self.key, k, side="right") - 1
         d = k - self.key[j]
         h = self.seg_heading[j]
-        return self.px[j] + d * np.cos(h), self.py[j] + d * np.sin(h), h, self.seg_curvature[j]
+        return self.px[j] + d * np.cos(h), self.py[j] + d * np.sin(h), j
+
+    def pose(self, lane: np.ndarray, pos: np.ndarray, length: np.ndarray | float = 0.0
+             ) -> tuple[np.ndarray, ...]:
+        """x, y, heading (rad, CCW from +x) and curvature (1/m) at lane positions, (n,) each.
+
+        x, y is the front bumper on the lane's polyline (SUMO's getPosition). The heading is the
+        body's, the chord from the rear (``length`` behind on the same lane) to the front, as
+        SUMO's getAngle reports it. A vehicle whose rear is still on the previous lane gets the
+        chord from the lane start (a difference of a fraction of a degree at an edge boundary).
+        """
+        x, y, j = self.point(lane, pos)
+        xb, yb, _ = self.point(lane, pos - length)
+        h = np.where(np.asarray(length) > 0,
+                     np.arctan2(y - yb, x - xb), self.seg_heading[j])
+        short = np.hypot(x - xb, y - yb) < 0.5
+        h = np.where(short, self.seg_heading[j], h)
+        return x, y, h, self.seg_curvature[j]
 
 
 def _wrap(a: np.ndarray) -> np.ndarray:
@@ -56,7 +74,7 @@ def read_lanes(net_file: str | Path) -> LaneTable:
 
     net = sumolib.net.readNet(str(net_file), withInternal=True)
     ids, edges, idx, length, speed, allows, internal = [], [], [], [], [], [], []
-    keys, pxs, pys, hs, ks, scale = [], [], [], [], [], []
+    keys, pxs, pys, hs, ks, lens, scale = [], [], [], [], [], [], []
     lanes = [lane for e in net.getEdges(withInternal=True) for lane in e.getLanes()]
     for li, lane in enumerate(lanes):
         e = lane.getEdge()
@@ -86,6 +104,7 @@ def read_lanes(net_file: str | Path) -> LaneTable:
         pys.append(shape[:-1, 1])
         hs.append(h)
         ks.append(k_seg)
+        lens.append(seg_len)
         scale.append(shape_len / lane.getLength() if lane.getLength() > 0 else 1.0)
     return LaneTable(
         ids=tuple(ids),
@@ -100,6 +119,7 @@ def read_lanes(net_file: str | Path) -> LaneTable:
         py=np.concatenate(pys),
         seg_heading=np.concatenate(hs),
         seg_curvature=np.concatenate(ks),
+        seg_length=np.concatenate(lens),
         shape_scale=np.asarray(scale),
     )
 

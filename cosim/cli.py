@@ -1,0 +1,109 @@
+"""The ``cosim`` command line. Bad input -> one line on stderr naming the field, exit code 2."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from typing import Any
+
+from cosim.config import ConfigError
+
+EXIT_BAD_INPUT = 2
+EXIT_INCOMPLETE = 3
+
+
+def _add_run_options(p: argparse.ArgumentParser) -> None:
+    p.add_argument("scenario", nargs="?", help="scenario TOML (default: the paper's study)")
+    p.add_argument("--mode", choices=["dil", "cfm"], help="driver in the loop or SUMO's IDM")
+    p.add_argument("--duration", type=float, help="simulated seconds")
+    p.add_argument("--vehicles", type=int, help="fleet size")
+    p.add_argument("--net", help="a SUMO .net.xml (or a shipped network name)")
+    p.add_argument("--seed", type=int, help="random seed (SUMO's and cosim's)")
+    p.add_argument("--fcw", help="FCW algorithm: none, camp, nhtsa-early, ...")
+    p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
+                   help="any scenario field, e.g. --set radio.per=0.5 (TOML value syntax)")
+
+
+def overrides_from_args(args: argparse.Namespace) -> dict[str, Any]:
+    import tomllib
+
+    ov: dict[str, Any] = {}
+    for key, name in (("mode", "mode"), ("duration", "duration"), ("fleet.vehicles", "vehicles"),
+                      ("network.net", "net"), ("seed", "seed"), ("fcw.algorithm", "fcw")):
+        value = getattr(args, name, None)
+        if value is not None:
+            ov[key] = value
+    if "fleet.vehicles" in ov:
+        # exact class counts belong to a fleet size: a different size samples the classes freely
+        ov.setdefault("population.exact_counts", [])
+    for item in getattr(args, "set", []) or []:
+        if "=" not in item:
+            raise ConfigError("--set", item, "must be KEY=VALUE")
+        key, raw = item.split("=", 1)
+        try:
+            value = tomllib.loads(f"v = {raw}")["v"]
+        except tomllib.TOMLDecodeError:
+            value = raw
+        ov[key.strip()] = value
+    return ov
+
+
+def cmd_run(args: argparse.Namespace) -> int:
+    from cosim.engine import RunIncomplete, run
+    from cosim.scenario import load_scenario
+
+    sc = load_scenario(args.scenario, overrides_from_args(args))
+    try:
+        res = run(sc, out_dir=args.out, progress=not args.quiet)
+    except RunIncomplete as inc:
+        print(f"cosim: run incomplete ({inc.cause!r}); partial results in {args.out}",
+              file=sys.stderr)
+        _print_summary(inc.results.summary, args.out)
+        return EXIT_INCOMPLETE
+    _print_summary(res.summary, args.out)
+    if res.summary.get("table"):
+        print(res.summary["table"])
+    return 0
+
+
+def _print_summary(s: dict[str, Any], out: str) -> None:
+    rtf = s.get("real_time_factor")
+    print(f"mode {s['mode']}: {s['vehicles']} vehicles, {s['simulated_time_s']:.1f} s simulated "
+          f"in {s['wall_time_s']:.2f} s wall ({rtf}x real time); collisions: {s['collisions']} "
+          f"{json.dumps(s['collisions_by_class'])}; outputs in {out}")
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(prog="cosim", description=__doc__)
+    sub = parser.add_subparsers(dest="command", required=True)
+    p = sub.add_parser("run", help="run one scenario")
+    _add_run_options(p)
+    p.add_argument("--out", default="runs/latest", help="output directory (default runs/latest)")
+    p.add_argument("--quiet", action="store_true", help="no progress bar")
+    p.set_defaults(func=cmd_run)
+    _optional_commands(sub)
+    return parser
+
+
+def _optional_commands(sub) -> None:
+    """Sub-commands owned by other packages register themselves here."""
+    try:
+        from cosim.ngsim.cli import add_parser as add_ngsim
+    except ImportError:
+        return
+    add_ngsim(sub)
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    try:
+        return int(args.func(args) or 0)
+    except ConfigError as err:
+        print(f"cosim: error: {err}", file=sys.stderr)
+        return EXIT_BAD_INPUT
+
+
+if __name__ == "__main__":
+    sys.exit(main())

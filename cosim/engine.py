@@ -1,0 +1,267 @@
+"""The co-simulation loop: SUMO (through the bridge), the SimPy clock, and cosim's models.
+
+One step (dt = the scenario's step length):
+    env.run(until=t)      SimPy: timed events (radio broadcasts, distraction, alert reactions)
+    bridge.pull()         all vehicle states into the fleet arrays
+    driver -> dynamics    (dil mode) pedal -> acceleration -> commanded speed
+    bridge.push()         commanded speeds (dil)
+    bridge.step()         SUMO moves the vehicles; collisions read back
+    aftermath, metrics    crashes recorded, wrecks held / removed / re-inserted, statistics
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import tempfile
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pandas as pd
+import simpy
+
+from cosim import __version__
+from cosim.driver.population import CLASSES, Population, sample_population
+from cosim.scenario import Scenario, dump_scenario, validate_network
+from cosim.sumo_bridge import Aftermath, DriverType, SumoBridge, sumo_version
+
+SEED_STREAMS = ("population", "routes", "aftermath", "driver", "radio", "fcw", "misc")
+"""One numpy Generator per concern, spawned from the run's seed in this order (append only)."""
+
+
+def rngs_for(seed: int) -> dict[str, np.random.Generator]:
+    children = np.random.SeedSequence(seed).spawn(len(SEED_STREAMS))
+    return {name: np.random.default_rng(s) for name, s in zip(SEED_STREAMS, children)}
+
+
+def network_speed_limit(bridge: SumoBridge) -> float:
+    """m/s: the highest speed limit of the drivable lanes (the drivers' v0 reference)."""
+    lanes = bridge.lanes
+    m = lanes.allows_passenger & ~lanes.internal
+    return float(lanes.speed[m].max())
+
+
+@dataclass
+class Results:
+    """What a run produced (also written to the output directory)."""
+
+    scenario: Scenario
+    collisions: pd.DataFrame
+    vehicles: pd.DataFrame
+    summary: dict[str, Any]
+    metadata: dict[str, Any]
+    warnings: pd.DataFrame = field(default_factory=pd.DataFrame)
+    out_dir: Path | None = None
+
+    @property
+    def complete(self) -> bool:
+        return bool(self.metadata.get("complete"))
+
+
+COLLISION_COLUMNS = [
+    "time", "collider", "victim", "collider_class", "victim_class", "collider_speed",
+    "victim_speed", "lane", "pos", "type", "pile_up", "block_until",
+]
+
+
+def _write_atomic(path: Path, write) -> None:
+    tmp = path.with_name(path.name + ".part")
+    write(tmp)
+    tmp.replace(path)
+
+
+class Engine:
+    """Runs one scenario. ``Engine(scenario).run()`` -> :class:`Results`."""
+
+    def __init__(self, scenario: Scenario, out_dir: str | Path | None = None,
+                 progress: bool | None = None):
+        validate_network(scenario)
+        self.sc = scenario
+        self.out_dir = Path(out_dir) if out_dir is not None else None
+        self.progress = scenario.output.progress if progress is None else progress
+        self.rng = rngs_for(scenario.seed)
+        self.env = simpy.Environment()
+        n = scenario.fleet.vehicles
+        self.bridge = SumoBridge(
+            scenario.net_file, n=n, step_length=scenario.step_length, seed=scenario.seed,
+            lane_change=scenario.network.lane_change, lookahead=scenario.network.lookahead,
+            route_edges=scenario.network.route_edges, override=scenario.mode == "dil",
+            rng=self.rng["routes"],
+        )
+        self.speed_limit = network_speed_limit(self.bridge)
+        self.pop: Population = sample_population(
+            n, scenario.population, self.speed_limit, self.rng["population"])
+        cp = scenario.collisions
+        self.aftermath = Aftermath(self.bridge, cp.block_min, cp.block_max, cp.reinsert_delay,
+                                   cp.reinsert_gap, self.rng["aftermath"])
+        self.t = 0.0
+        self.steps_done = 0
+        self.crash_rows: list[dict[str, Any]] = []
+
+    # ------------------------------------------------------------------ set-up
+    def driver_types(self) -> list[DriverType]:
+        p = self.pop
+        veh = self.sc.vehicle
+        length = float(getattr(veh, "length", 4.5))
+        width = float(getattr(veh, "width", 1.8))
+        return [
+            DriverType(accel=float(p.alpha[i]), decel=float(p.beta[i]), tau=float(p.tau[i]),
+                       min_gap=float(p.s0[i]), delta=float(p.delta),
+                       speed_factor=float(p.v0[i] / self.speed_limit), length=length, width=width)
+            for i in range(p.n)
+        ]
+
+    # ------------------------------------------------------------------ loop
+    def _record_crashes(self, events) -> None:
+        cls = self.pop.cls
+        for ev in events:
+            c = ev.collision
+            self.crash_rows.append({
+                "time": c.time, "collider": c.collider, "victim": c.victim,
+                "collider_class": CLASSES[cls[c.collider]], "victim_class": CLASSES[cls[c.victim]],
+                "collider_speed": c.collider_speed, "victim_speed": c.victim_speed,
+                "lane": c.lane, "pos": c.pos, "type": c.type, "pile_up": ev.pile_up,
+                "block_until": ev.block_until,
+            })
+
+    def run(self) -> Results:
+        sc = self.sc
+        n_steps = int(round(sc.duration / sc.step_length))
+        wall0 = time.perf_counter()
+        error: BaseException | None = None
+        if self.out_dir is not None:
+            self.out_dir.mkdir(parents=True, exist_ok=True)
+            (self.out_dir / "scenario.toml").write_text(dump_scenario(sc))
+            self._write_metadata(wall=0.0, complete=False, status="running")
+        bar = None
+        if self.progress:
+            from tqdm import tqdm
+
+            bar = tqdm(total=round(sc.duration), unit="sim s", desc=sc.name, leave=False,
+                       dynamic_ncols=True)
+        try:
+            with tempfile.TemporaryDirectory(prefix="cosim-") as tmp:
+                self.bridge.start(self.driver_types(), tmp)
+                try:
+                    self.bridge.insert_fleet_evenly(sc.fleet.depart_speed)
+                    self._loop(n_steps, bar)
+                finally:
+                    self.bridge.close()
+        except (KeyboardInterrupt, Exception) as err:  # keep what was done, mark it incomplete
+            error = err
+        finally:
+            if bar is not None:
+                bar.close()
+        wall = time.perf_counter() - wall0
+        res = self._results(wall, error)
+        if error is not None:
+            if isinstance(error, KeyboardInterrupt):
+                res.metadata["status"] = "interrupted"
+            raise RunIncomplete(res, error) from error
+        return res
+
+    def _loop(self, n_steps: int, bar) -> None:
+        bridge = self.bridge
+        dt = self.sc.step_length
+        last_bar = 0
+        for _ in range(n_steps):
+            collisions = bridge.step()
+            self.t = bridge.t
+            self.steps_done += 1
+            if self.steps_done > 1:  # the first step only inserts the fleet
+                self._record_crashes(self.aftermath.on_collisions(collisions, self.t))
+            self.aftermath.update(self.t)
+            self.env.run(until=self.t + 1e-9) if self.t > self.env.now else None
+            bridge.pull()
+            if bar is not None and int(self.t) > last_bar:
+                bar.update(int(self.t) - last_bar)
+                last_bar = int(self.t)
+        del dt
+
+    # ------------------------------------------------------------------ outputs
+    def _results(self, wall: float, error: BaseException | None) -> Results:
+        sc = self.sc
+        collisions = pd.DataFrame(self.crash_rows, columns=COLLISION_COLUMNS)
+        vehicles = self.pop.frame()
+        vehicles.insert(1, "sumo_id", [f"d{i}" for i in range(self.pop.n)])
+        vehicles["distance"] = self.bridge.state.odometer
+        vehicles["crashes"] = np.bincount(
+            np.concatenate([collisions["collider"].to_numpy(int), collisions["victim"].to_numpy(int)]),
+            minlength=self.pop.n)[: self.pop.n] if len(collisions) else 0
+        sim_time = self.steps_done * sc.step_length
+        counts = np.bincount(self.pop.cls, minlength=3)
+        summary = {
+            "mode": sc.mode,
+            "vehicles": int(self.pop.n),
+            "simulated_time_s": round(sim_time, 6),
+            "wall_time_s": round(wall, 3),
+            "real_time_factor": round(sim_time / wall, 1) if wall > 0 else None,
+            "collisions": int(len(collisions)),
+            "collisions_by_class": {c: int((collisions["collider_class"] == c).sum()) for c in CLASSES},
+            "class_counts": {c: int(k) for c, k in zip(CLASSES, counts)},
+            "class_shares": {c: round(float(k) / self.pop.n, 4) for c, k in zip(CLASSES, counts)},
+            "active_at_end": int(self.bridge.state.active.sum()),
+            "waiting_for_reinsertion": self.aftermath.waiting,
+            "removed_after_crash": int(self.aftermath.removed_total),
+            "reinserted": int(self.aftermath.reinserted_total),
+            "mean_speed_at_end": float(np.nanmean(self.bridge.state.speed[self.bridge.state.active]))
+            if self.bridge.state.active.any() else math.nan,
+            "distance_total_km": round(float(self.bridge.state.odometer.sum()) / 1000, 3),
+        }
+        meta = self._metadata(wall, complete=error is None,
+                              status="complete" if error is None else f"failed: {error!r}")
+        res = Results(sc, collisions, vehicles, summary, meta, out_dir=self.out_dir)
+        if self.out_dir is not None:
+            self._write(res)
+        return res
+
+    def _metadata(self, wall: float, complete: bool, status: str) -> dict[str, Any]:
+        return {
+            "cosim_version": __version__,
+            "sumo_version": sumo_version(),
+            "scenario": self.sc.name,
+            "seed": self.sc.seed,
+            "mode": self.sc.mode,
+            "network": str(self.sc.net_file),
+            "wall_time_s": round(wall, 3),
+            "simulated_time_s": round(self.steps_done * self.sc.step_length, 6),
+            "requested_duration_s": self.sc.duration,
+            "complete": complete,
+            "status": status,
+        }
+
+    def _write_metadata(self, wall: float, complete: bool, status: str) -> None:
+        assert self.out_dir is not None
+        meta = self._metadata(wall, complete, status)
+        _write_atomic(self.out_dir / "metadata.json",
+                      lambda p: p.write_text(json.dumps(meta, indent=2) + "\n"))
+
+    def _write(self, res: Results) -> None:
+        out = self.out_dir
+        assert out is not None
+        _write_atomic(out / "collisions.parquet", lambda p: res.collisions.to_parquet(p, index=False))
+        _write_atomic(out / "vehicles.parquet", lambda p: res.vehicles.to_parquet(p, index=False))
+        if len(res.warnings.columns):
+            _write_atomic(out / "warnings.parquet", lambda p: res.warnings.to_parquet(p, index=False))
+        _write_atomic(out / "summary.json",
+                      lambda p: p.write_text(json.dumps(res.summary, indent=2) + "\n"))
+        # metadata last: "complete": true only once everything else is on disk
+        _write_atomic(out / "metadata.json",
+                      lambda p: p.write_text(json.dumps(res.metadata, indent=2) + "\n"))
+
+
+class RunIncomplete(RuntimeError):
+    """A run stopped early (error or Ctrl-C); ``results`` holds what was done (marked incomplete)."""
+
+    def __init__(self, results: Results, cause: BaseException):
+        self.results = results
+        self.cause = cause
+        super().__init__(f"run stopped at t = {results.metadata['simulated_time_s']} s: {cause!r}")
+
+
+def run(scenario: Scenario, out_dir: str | Path | None = None, progress: bool | None = False) -> Results:
+    """Run ``scenario``; write the outputs to ``out_dir`` when given. Returns :class:`Results`."""
+    return Engine(scenario, out_dir=out_dir, progress=progress).run()

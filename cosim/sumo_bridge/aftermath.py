@@ -1,0 +1,101 @@
+"""What happens after a crash (MODEL.md section 2).
+
+SUMO runs with ``--collision.action warn``: it reports a contact and leaves both vehicles where
+they are. cosim then
+1. records the crash once (a pair that is already wrecked and still touching is not a new crash;
+   a moving vehicle that hits a wreck is a new crash, a pile-up);
+2. stops both vehicles on the spot and keeps them there, blocking the lane, for a duration drawn
+   uniformly from [block_min, block_max] (one draw per crash; a vehicle already blocking keeps
+   its own clock);
+3. removes them when their time is up and, ``reinsert_delay`` seconds later, re-inserts each
+   driver (same row, same driver parameters, fresh vehicle state) into the middle of the largest
+   free gap of the network once that gap is at least ``reinsert_gap`` long, at the speed of the
+   vehicle ahead of the gap; if no gap is long enough it tries again every step.
+The fleet size is therefore constant apart from drivers waiting for re-insertion.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from cosim.sumo_bridge.bridge import Collision, SumoBridge
+
+
+@dataclass
+class CrashEvent:
+    """A crash as cosim records it (one per new contact)."""
+
+    collision: Collision
+    pile_up: bool  # the victim was already a wreck
+    block_until: float  # s
+
+
+@dataclass
+class Aftermath:
+    bridge: SumoBridge
+    block_min: float
+    block_max: float
+    reinsert_delay: float
+    reinsert_gap: float
+    rng: np.random.Generator
+    clear_at: np.ndarray = field(init=False)  # (n,) s, when a wreck is removed; inf otherwise
+    reinsert_at: np.ndarray = field(init=False)  # (n,) s, when re-insertion may start; inf none
+    crashes: list[CrashEvent] = field(default_factory=list)
+    removed_total: int = 0
+    reinserted_total: int = 0
+
+    def __post_init__(self) -> None:
+        n = self.bridge.n
+        self.clear_at = np.full(n, np.inf)
+        self.reinsert_at = np.full(n, np.inf)
+
+    def on_collisions(self, collisions: list[Collision], t: float) -> list[CrashEvent]:
+        """Register the step's collisions; return the new crashes."""
+        st = self.bridge.state
+        new = []
+        for c in collisions:
+            a_wrecked, b_wrecked = bool(st.wrecked[c.collider]), bool(st.wrecked[c.victim])
+            if a_wrecked and b_wrecked:
+                continue  # an ongoing contact between wrecks
+            duration = float(self.rng.uniform(self.block_min, self.block_max))
+            rows = [r for r, w in ((c.collider, a_wrecked), (c.victim, b_wrecked)) if not w]
+            for r in rows:
+                st.wrecked[r] = True
+                self.clear_at[r] = t + duration
+            self.bridge.hold(np.array(rows))
+            ev = CrashEvent(c, pile_up=b_wrecked, block_until=t + duration)
+            self.crashes.append(ev)
+            new.append(ev)
+        return new
+
+    def update(self, t: float) -> tuple[np.ndarray, np.ndarray]:
+        """Remove wrecks whose time is up and re-insert waiting drivers.
+
+        Returns (removed rows, re-inserted rows) of this step.
+        """
+        due = np.flatnonzero(self.clear_at <= t + 1e-9)
+        if due.size:
+            self.bridge.remove(due)
+            self.clear_at[due] = np.inf
+            self.reinsert_at[due] = t + self.reinsert_delay
+            self.removed_total += due.size
+        # drivers whose vehicle left the network on its own (dead-end networks) wait too
+        st = self.bridge.state
+        left = np.flatnonzero(~st.active & ~st.pending & ~np.isfinite(self.reinsert_at) & ~np.isfinite(self.clear_at))
+        self.reinsert_at[left] = t
+        back = []
+        for r in np.flatnonzero(self.reinsert_at <= t + 1e-9):
+            lane, pos, gap, speed = self.bridge.largest_gap()
+            if gap < self.reinsert_gap:
+                break  # try again next step
+            self.bridge.insert(int(r), lane, pos, speed)
+            self.reinsert_at[r] = np.inf
+            back.append(int(r))
+        self.reinserted_total += len(back)
+        return due, np.asarray(back, dtype=np.int64)
+
+    @property
+    def waiting(self) -> int:
+        return int(np.isfinite(self.reinsert_at).sum())

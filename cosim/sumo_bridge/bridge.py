@@ -1,0 +1,469 @@
+"""The bulk libsumo bridge: start SUMO, insert and keep the fleet, read and write all vehicles.
+
+This package is the only code that imports libsumo / traci / sumolib. Per step it makes the
+fewest per-vehicle calls the API allows (measured in benchmarks/bench_bridge.py; with libsumo
+plain getters beat subscriptions, PERFORMANCE.md):
+
+- ``lane.getLastStepVehicleIDs`` per lane: which vehicles are where, in lane order (a few us);
+- ``vehicle.getLanePosition`` per vehicle (and ``getSpeed`` in cfm mode, where SUMO moves them);
+- ``vehicle.getLeader`` only for the front-most vehicle of each occupied lane, whose leader is on
+  another lane; every other leader is the next vehicle in its lane's order (numpy);
+- x, y, heading and curvature from the static lane shapes (:mod:`.geometry`), acceleration as the
+  speed difference over the step (SUMO's default Euler update: exact).
+
+Conventions converted here, once: SUMO's angle (degrees clockwise from north) -> radians
+counter-clockwise from +x; ``getLeader``'s gap (which excludes the follower's minGap) -> the net
+bumper-to-bumper gap; lane position stays the front bumper's, as in SUMO.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from cosim.state import FleetState
+from cosim.sumo_bridge.geometry import LaneTable, read_lanes, successor_edges
+
+SPEED_MODE_OVERRIDE = 32
+"""SUMO speed mode with all checks off (safe speed, max accel/decel, right of way): cosim's
+dynamics decide; collisions are physical contacts only."""
+LANE_CHANGE_ON = 0b011001010101  # SUMO's default lane-change mode (1621)
+LANE_CHANGE_STRATEGIC_ONLY = 0b000000000001  # only changes needed to follow the route
+MIN_GAP = 2.5  # m, SUMO's default vType minGap; overridden per driver by s0
+
+
+def sumo_angle_to_heading(angle_deg: np.ndarray | float) -> np.ndarray | float:
+    """SUMO angle (degrees, clockwise from north) -> heading (radians, CCW from +x), in (-pi, pi]."""
+    h = np.pi / 2 - np.radians(angle_deg)
+    return (h + np.pi) % (2 * np.pi) - np.pi
+
+
+@dataclass(frozen=True)
+class Collision:
+    """One collision reported by SUMO (SI units)."""
+
+    time: float
+    collider: int  # driver row
+    victim: int  # driver row
+    collider_speed: float
+    victim_speed: float
+    lane: str
+    pos: float
+    type: str
+
+
+@dataclass(frozen=True)
+class DriverType:
+    """The SUMO vType of one driver (cfm mode drives with it; dil uses it for lane changing)."""
+
+    accel: float  # m/s^2, IDM alpha
+    decel: float  # m/s^2, IDM beta
+    tau: float  # s
+    min_gap: float  # m, IDM s0
+    delta: float
+    speed_factor: float  # desired speed / lane speed limit
+    length: float  # m
+    width: float  # m
+
+
+def vtypes_xml(types: list[DriverType]) -> str:
+    """SUMO additional file with vType ``drv{i}`` (IDM, the driver's parameters) per driver."""
+    lines = ["<additional>"]
+    for i, d in enumerate(types):
+        lines.append(
+            f'  <vType id="drv{i}" carFollowModel="IDM" accel="{d.accel:.6g}" decel="{d.decel:.6g}" '
+            f'tau="{d.tau:.6g}" minGap="{d.min_gap:.6g}" delta="{d.delta:.6g}" '
+            f'speedFactor="{d.speed_factor:.6g}" speedDev="0" maxSpeed="70" '
+            f'emergencyDecel="{max(9.0, d.decel):.6g}" length="{d.length:.6g}" width="{d.width:.6g}"/>'
+        )
+    lines.append("</additional>")
+    return "\n".join(lines) + "\n"
+
+
+def sumo_binary(gui: bool = False) -> str:
+    """Path of sumo (or sumo-gui) from the eclipse-sumo wheel, else from PATH."""
+    return sumo_tool("sumo-gui" if gui else "sumo")
+
+
+def sumo_tool(name: str) -> str:
+    """Path of a SUMO program (sumo, sumo-gui, netconvert, netgenerate, ...)."""
+    try:
+        import sumo
+
+        p = Path(sumo.SUMO_HOME) / "bin" / name
+        if p.exists():
+            return str(p)
+    except ImportError:
+        pass
+    return name
+
+
+def sumo_version() -> str:
+    import libsumo
+
+    return getattr(libsumo, "__version__", "unknown")
+
+
+class SumoBridge:
+    """One SUMO simulation (libsumo, or TraCI for the GUI) and the fleet that lives in it."""
+
+    def __init__(
+        self,
+        net_file: str | Path,
+        *,
+        n: int,
+        step_length: float,
+        seed: int,
+        lane_change: bool = True,
+        lookahead: float = 250.0,
+        route_edges: int = 60,
+        override: bool = False,
+        rng: np.random.Generator | None = None,
+        extra_args: list[str] | None = None,
+        use_traci: bool = False,
+    ):
+        self.net_file = Path(net_file)
+        self.n = n
+        self.dt = step_length
+        self.seed = seed
+        self.lane_change = lane_change
+        self.lookahead = lookahead
+        self.route_edges = max(2, route_edges)
+        self.override = override
+        self.rng = rng if rng is not None else np.random.default_rng(seed)
+        self.lanes: LaneTable = read_lanes(self.net_file)
+        self.lane_index = self.lanes.index()
+        self.succ = successor_edges(self.net_file)
+        self.state = FleetState(n)
+        self.t = 0.0
+        self.ids: list[str | None] = [None] * n  # SUMO id of each row's current vehicle
+        self.row_of: dict[str, int] = {}
+        self.generation = np.zeros(n, dtype=np.int64)
+        self.types: list[DriverType] | None = None
+        self._prev_speed = np.zeros(n)
+        self._routes: dict[int, list[str]] = {}
+        self._route_check_every = 10.0  # s between route-extension checks
+        self._next_route_check = 0.0
+        self._extra = list(extra_args or [])
+        self._use_traci = use_traci
+        self._started = False
+        # lanes the fleet can use, for insertion: normal, passenger-allowed lanes
+        self._drive_lanes = np.flatnonzero(self.lanes.allows_passenger & ~self.lanes.internal)
+        if self._drive_lanes.size == 0:
+            raise ValueError(f"{self.net_file}: no lane allows passenger cars")
+        self._lane_ids = list(self.lanes.ids)
+        self._min_gap = np.full(n, MIN_GAP)
+        self._length = np.full(n, 4.5)
+
+    # ----------------------------------------------------------------- start / stop
+    def sumo_args(self, gui: bool = False) -> list[str]:
+        return [
+            sumo_binary(gui),
+            "--net-file", str(self.net_file),
+            "--step-length", f"{self.dt}",
+            "--seed", str(self.seed),
+            "--collision.action", "warn",  # SUMO records the contact, cosim handles the aftermath
+            "--collision.mingap-factor", "0",  # collision = physical contact only
+            "--collision.check-junctions", "true",
+            "--time-to-teleport", "-1",  # never teleport a jammed vehicle
+            "--no-step-log", "true",
+            "--no-warnings", "true",
+            "--duration-log.disable", "true",
+            *self._extra,
+        ]
+
+    def start(self, types: list[DriverType], workdir: str | Path, gui: bool = False) -> None:
+        """Start SUMO with one IDM vType per driver (written to ``workdir/vtypes.add.xml``)."""
+        if self._use_traci:
+            import traci as api
+        else:
+            import libsumo as api
+        self.api = api
+        self.types = types
+        add = Path(workdir) / "vtypes.add.xml"
+        add.parent.mkdir(parents=True, exist_ok=True)
+        add.write_text(vtypes_xml(types))
+        for i, d in enumerate(types):
+            self._min_gap[i] = d.min_gap
+            self._length[i] = d.length
+        api.start([*self.sumo_args(gui), "--additional-files", str(add)])
+        self._started = True
+        self.v = api.vehicle
+        self.sim = api.simulation
+
+    def close(self) -> None:
+        if self._started:
+            try:
+                self.api.close()
+            except Exception:  # noqa: BLE001 - closing a dead simulation must not mask the cause
+                pass
+            self._started = False
+
+    # ----------------------------------------------------------------- fleet
+    def _random_route(self, start_edge: str) -> list[str]:
+        route = [start_edge]
+        e = start_edge
+        for _ in range(self.route_edges - 1):
+            nxt = self.succ.get(e, [])
+            if not nxt:
+                break
+            e = nxt[int(self.rng.integers(len(nxt)))]
+            route.append(e)
+        return route
+
+    def insert(self, row: int, lane: int, pos: float, speed: float) -> str:
+        """Insert driver ``row`` at (lane index, front-bumper lane position) with ``speed``."""
+        self.generation[row] += 1
+        vid = f"d{row}" if self.generation[row] == 1 else f"d{row}.{self.generation[row] - 1}"
+        edge = self.lanes.edge[lane]
+        route = self._random_route(edge)
+        rid = f"r_{vid}"
+        self.api.route.add(rid, route)
+        self._routes[row] = route
+        self.v.add(vid, rid, typeID=f"drv{row}" if self.types else "DEFAULT_VEHTYPE",
+                   departLane=str(int(self.lanes.index_in_edge[lane])), departPos=f"{pos:.3f}",
+                   departSpeed=f"{speed:.3f}")
+        if self.override:
+            self.v.setSpeedMode(vid, SPEED_MODE_OVERRIDE)
+        self.v.setLaneChangeMode(vid, LANE_CHANGE_ON if self.lane_change else LANE_CHANGE_STRATEGIC_ONLY)
+        self.ids[row] = vid
+        self.row_of[vid] = row
+        st = self.state
+        st.active[row] = False
+        st.pending[row] = True  # on the network after the next step, if SUMO can insert it
+        st.wrecked[row] = False
+        st.lane[row] = lane  # where it will appear (largest_gap() counts it there already)
+        st.pos[row] = pos
+        st.speed[row] = speed
+        self._prev_speed[row] = speed
+        st.accel[row] = 0.0
+        return vid
+
+    def insert_fleet_evenly(self, speed: float = 0.0) -> None:
+        """Spread the fleet evenly over all drivable lanes (by total lane length)."""
+        lanes = self._drive_lanes
+        lengths = self.lanes.length[lanes]
+        total = float(lengths.sum())
+        spacing = total / self.n
+        min_len = float(self._length.max())
+        need = min_len + float(self._min_gap.max())
+        if spacing < need:
+            raise ValueError(
+                f"fleet.vehicles = {self.n} does not fit on {self.net_file.name}: "
+                f"{total:.0f} m of lanes give {spacing:.1f} m per vehicle, need >= {need:.1f} m")
+        # lanes of one edge share the same positions: stagger them so that neighbours are not abreast
+        starts = np.concatenate([[0.0], np.cumsum(lengths)[:-1]])
+        s = (np.arange(self.n) + 0.5) * spacing
+        k = np.searchsorted(starts, s, side="right") - 1
+        pos = s - starts[k]
+        pos = np.clip(pos, min_len + 0.1, lengths[k] - 0.1)
+        for row in range(self.n):
+            self.insert(row, int(lanes[k[row]]), float(pos[row]), speed)
+
+    def remove(self, rows: np.ndarray) -> None:
+        for row in np.atleast_1d(rows):
+            vid = self.ids[row]
+            if vid is None:
+                continue
+            try:
+                self.v.remove(vid, reason=self.api.constants.REMOVE_VAPORIZED)
+            except self.api.TraCIException:
+                pass
+            self.row_of.pop(vid, None)
+            self.ids[row] = None
+            st = self.state
+            st.active[row] = False
+            st.pending[row] = False
+            st.wrecked[row] = False
+            st.lane[row] = -1
+            st.pos[row] = np.nan
+            st.speed[row] = 0.0
+            st.accel[row] = 0.0
+            st.leader[row] = -1
+            st.gap[row] = np.inf
+            st.leader_speed[row] = np.nan
+
+    def largest_gap(self) -> tuple[int, float, float, float]:
+        """(lane, middle position, gap length, speed of the vehicle ahead) of the largest free gap.
+
+        Gaps are measured within lanes only (a lane's free space before its first and after its
+        last vehicle counts as a gap). Used to re-insert crashed drivers.
+        """
+        st = self.state
+        best = (int(self._drive_lanes[0]), 0.0, -1.0, 0.0)
+        act = np.flatnonzero((st.active | st.pending) & (st.lane >= 0))
+        for lane in self._drive_lanes:
+            on = act[st.lane[act] == lane]
+            length = float(self.lanes.length[lane])
+            if on.size == 0:
+                if length > best[2]:
+                    best = (int(lane), length / 2 + 2.5, length, 0.0)
+                continue
+            order = on[np.argsort(st.pos[on])]
+            fronts = st.pos[order]
+            rears = fronts - self._length[order]
+            # gaps between consecutive vehicles in the lane, and before the first one
+            cand_lo = np.concatenate([[0.0], fronts])
+            cand_hi = np.concatenate([rears, [length]])
+            ahead_speed = np.concatenate([st.speed[order], [st.speed[order[0]]]])
+            g = cand_hi - cand_lo
+            j = int(np.argmax(g))
+            if g[j] > best[2]:
+                best = (int(lane), float(cand_lo[j] + g[j] / 2 + 2.5), float(g[j]), float(ahead_speed[j]))
+        return best
+
+    # ----------------------------------------------------------------- per step
+    def pull(self) -> FleetState:
+        """Read every vehicle's state into :attr:`state` (one pass of bulk getters)."""
+        st = self.state
+        row_of = self.row_of
+        get_ids = self.api.lane.getLastStepVehicleIDs
+        lane_rows: list[int] = []
+        lane_idx: list[int] = []
+        for li, lid in enumerate(self._lane_ids):
+            ids = get_ids(lid)
+            if ids:
+                lane_rows.extend(row_of[v] for v in ids)
+                lane_idx.extend([li] * len(ids))
+        rows = np.fromiter(lane_rows, np.int64, len(lane_rows))
+        lanes = np.fromiter(lane_idx, np.int64, len(lane_idx))
+        st.pending[rows] = False
+        st.active[rows] = True
+        prev_lane = st.lane[rows].copy()
+        st.lane[rows] = lanes
+        changed = (prev_lane >= 0) & (prev_lane != lanes)
+        if changed.any():
+            # an edge-to-edge transition on the same lane index is not a lane change
+            same_idx = self.lanes.index_in_edge[prev_lane[changed]] == self.lanes.index_in_edge[lanes[changed]]
+            same_edge = np.array([self.lanes.edge[a] == self.lanes.edge[b]
+                                  for a, b in zip(prev_lane[changed], lanes[changed])])
+            lc = same_edge & ~same_idx
+            st.last_lane_change[rows[changed][lc]] = self.t
+        ids = self.ids
+        get_pos = self.v.getLanePosition
+        pos = np.fromiter((get_pos(ids[r]) for r in rows), float, rows.size)
+        st.pos[rows] = pos
+        if not self.override:
+            get_speed = self.v.getSpeed
+            st.speed[rows] = np.fromiter((get_speed(ids[r]) for r in rows), float, rows.size)
+        st.accel[rows] = (st.speed[rows] - self._prev_speed[rows]) / self.dt
+        st.odometer[rows] += st.speed[rows] * self.dt  # Euler: SUMO moved speed * dt
+        self._prev_speed[rows] = st.speed[rows]
+        st.x[rows], st.y[rows], st.heading[rows], st.curvature[rows] = self.lanes.pose(lanes, pos, self._length[rows])
+        # leaders: the next vehicle in the same lane; the lane's front-most asks SUMO
+        leader = np.full(rows.size, -1, np.int64)
+        gap = np.full(rows.size, np.inf)
+        if rows.size:
+            same = lanes[1:] == lanes[:-1]
+            nxt = np.flatnonzero(same)
+            leader[nxt] = rows[nxt + 1]
+            gap[nxt] = pos[nxt + 1] - self._length[rows[nxt + 1]] - pos[nxt]
+            last = np.flatnonzero(np.concatenate([~same, [True]]))
+            get_leader = self.v.getLeader
+            for j in last:
+                r = rows[j]
+                res = get_leader(ids[r], self.lookahead)
+                if res and res[0] in row_of:
+                    leader[j] = row_of[res[0]]
+                    gap[j] = res[1] + self._min_gap[r]
+        st.leader[rows] = leader
+        st.gap[rows] = gap
+        has = leader >= 0
+        ls = np.full(rows.size, np.nan)
+        ls[has] = st.speed[leader[has]]
+        st.leader_speed[rows] = ls
+        return st
+
+    def push(self, speed: np.ndarray) -> None:
+        """Command the speed (m/s) of every active, overridden vehicle for the next step."""
+        st = self.state
+        set_speed = self.v.setSpeed
+        ids = self.ids
+        act = np.flatnonzero(st.active)
+        for r, s in zip(act.tolist(), speed[act].tolist()):
+            set_speed(ids[r], s)
+        st.speed[act] = speed[act]
+
+    def hold(self, rows: np.ndarray) -> None:
+        """Stop vehicles on the spot and keep them there (crashed vehicles block the lane)."""
+        for r in np.atleast_1d(rows):
+            vid = self.ids[r]
+            if vid is None:
+                continue
+            self.v.setSpeedMode(vid, SPEED_MODE_OVERRIDE)
+            self.v.setLaneChangeMode(vid, 0)
+            self.v.setSpeed(vid, 0.0)
+
+    def step(self) -> list[Collision]:
+        """Advance SUMO one step; return the collisions it detected in that step."""
+        self.api.simulationStep()
+        self.t = self.sim.getTime()
+        st = self.state
+        out = []
+        for c in self.sim.getCollisions():
+            a, b = self.row_of.get(c.collider), self.row_of.get(c.victim)
+            if a is None or b is None:
+                continue
+            out.append(Collision(self.t, a, b, c.colliderSpeed, c.victimSpeed, c.lane, c.pos, c.type))
+        for vid in self.sim.getArrivedIDList():
+            # a dead-end network: the vehicle left; the engine re-inserts the driver
+            row = self.row_of.pop(vid, None)
+            if row is not None:
+                self.ids[row] = None
+                st.active[row] = False
+                st.lane[row] = -1
+        if self.t + 1e-9 >= self._next_route_check:
+            self._extend_routes()
+            self._next_route_check = self.t + self._route_check_every
+        return out
+
+    def _extend_routes(self) -> None:
+        """Keep every vehicle circulating: extend routes that are close to their end."""
+        get_idx = self.v.getRouteIndex
+        for row in np.flatnonzero(self.state.active):
+            vid = self.ids[row]
+            route = self._routes[row]
+            idx = get_idx(vid)
+            if idx < 0 or len(route) - idx > max(4, self.route_edges // 3):
+                continue
+            ext = self._random_route(route[-1])[1:]
+            if not ext:
+                continue
+            new = route[idx:] + ext
+            try:
+                self.v.setRoute(vid, new)
+                self._routes[row] = new
+            except self.api.TraCIException:
+                pass
+
+    # ----------------------------------------------------------------- checks
+    def getters_snapshot(self) -> dict[str, np.ndarray]:
+        """SUMO's own per-vehicle getters for every active row (tests compare pull() with this)."""
+        rows = np.flatnonzero(self.state.active)
+        v = self.v
+        out = {"rows": rows}
+        ids = [self.ids[r] for r in rows]
+        out["pos"] = np.array([v.getLanePosition(i) for i in ids])
+        out["speed"] = np.array([v.getSpeed(i) for i in ids])
+        out["accel"] = np.array([v.getAcceleration(i) for i in ids])
+        xy = np.array([v.getPosition(i) for i in ids])
+        out["x"], out["y"] = xy[:, 0], xy[:, 1]
+        out["heading"] = np.array([sumo_angle_to_heading(v.getAngle(i)) for i in ids])
+        out["lane"] = np.array([self.lane_index[v.getLaneID(i)] for i in ids])
+        lead, gap = [], []
+        for r, i in zip(rows, ids):
+            res = v.getLeader(i, self.lookahead)
+            if res and res[0] in self.row_of:
+                lead.append(self.row_of[res[0]])
+                gap.append(res[1] + self._min_gap[r])
+            else:
+                lead.append(-1)
+                gap.append(math.inf)
+        out["leader"] = np.array(lead)
+        out["gap"] = np.array(gap)
+        out["length"] = np.array([v.getLength(i) for i in ids])
+        return out
+

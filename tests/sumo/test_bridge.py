@@ -1,0 +1,150 @@
+"""The bulk bridge on the real SUMO (libsumo): state, collisions and their aftermath."""
+
+import subprocess
+
+import numpy as np
+import pytest
+
+from cosim.sumo_bridge import Aftermath, DriverType, SumoBridge
+from cosim.sumo_bridge.bridge import sumo_tool
+
+pytestmark = pytest.mark.sumo
+
+
+def types(n, length=4.5):
+    return [DriverType(1.5, 2.0, 1.5, 2.0, 4.0, 1.0, length, 1.8) for _ in range(n)]
+
+
+@pytest.fixture
+def bridge_factory(tmp_path):
+    made = []
+
+    def make(net, n, **kw):
+        b = SumoBridge(net, n=n, step_length=0.1, seed=42, **kw)
+        b.start(types(n), tmp_path)
+        made.append(b)
+        return b
+
+    yield make
+    for b in made:
+        b.close()
+
+
+def test_bulk_state_equals_sumo_getters(ring_net, bridge_factory):
+    b = bridge_factory(ring_net, 60)
+    b.insert_fleet_evenly(speed=0.0)
+    for step in range(150):
+        b.step()
+        st = b.pull()
+        if step % 30 != 29:
+            continue
+        ref = b.getters_snapshot()
+        rows = ref["rows"]
+        assert rows.size == 60
+        np.testing.assert_allclose(st.pos[rows], ref["pos"], atol=1e-9)
+        np.testing.assert_allclose(st.speed[rows], ref["speed"], atol=1e-9)
+        np.testing.assert_allclose(st.accel[rows], ref["accel"], atol=1e-6)
+        np.testing.assert_array_equal(st.lane[rows], ref["lane"])
+        # pose derived from the lane shapes equals SUMO's getPosition / getAngle
+        np.testing.assert_allclose(st.x[rows], ref["x"], atol=0.02)
+        np.testing.assert_allclose(st.y[rows], ref["y"], atol=0.02)
+        dh = (st.heading[rows] - ref["heading"] + np.pi) % (2 * np.pi) - np.pi
+        np.testing.assert_allclose(dh, 0.0, atol=2e-3)
+        np.testing.assert_array_equal(st.leader[rows], ref["leader"])
+        np.testing.assert_allclose(st.gap[rows], ref["gap"], atol=1e-6)
+        # a ring of radius ~318 m: curvature 1/R on every lane (lanes are offset circles)
+        assert np.all(np.abs(st.curvature[rows] - 1 / 318.3) < 0.1 / 318.3)
+
+
+def _ring_scripted_crash(b, lead_speed=5.0, follow_speed=20.0):
+    """Rows 0 (follower) and 1 (leader) on lane e0_0, 30 m apart; others far away."""
+    lane0 = b.lane_index["e0_0"]
+    # inserted at rest (SUMO's insertion checks would refuse a closing pair); the scripted
+    # speeds are commanded from the first step on
+    b.insert(0, lane0, 50.0, 0.0)
+    b.insert(1, lane0, 80.0, 0.0)
+    for r in range(2, b.n):
+        b.insert(r, b.lane_index[f"e{1 + (r % 3)}_{r % 3}"], 100.0 + 10 * r, 0.0)
+    return lane0
+
+
+def test_forced_rear_end_collision_and_aftermath(ring_net, bridge_factory):
+    n = 8
+    b = bridge_factory(ring_net, n, override=True, lane_change=False)
+    am = Aftermath(b, block_min=10.0, block_max=20.0, reinsert_delay=2.0, reinsert_gap=40.0,
+                   rng=np.random.default_rng(1))
+    _ring_scripted_crash(b)
+    b.step()
+    speeds = np.full(n, 10.0)
+    speeds[0], speeds[1] = 20.0, 5.0
+    crashes, held = [], {}
+    back_at = None
+    for _ in range(600):
+        b.pull()
+        cmd = speeds.copy()
+        cmd[b.state.wrecked] = 0.0
+        b.push(cmd)
+        cols = b.step()
+        t = b.t
+        crashes += am.on_collisions(cols, t)
+        for r in (0, 1):
+            if b.state.wrecked[r]:
+                held.setdefault(r, t)
+        removed, back = am.update(t)
+        if len(back):
+            back_at = t
+            assert set(back.tolist()) <= {0, 1}
+        assert int(b.state.active.sum() + b.state.pending.sum()) + am.waiting == n  # fleet size constant
+        if back_at is not None and am.waiting == 0:
+            break
+    assert len(crashes) == 1, crashes
+    ev = crashes[0]
+    assert (ev.collision.collider, ev.collision.victim) == (0, 1)
+    assert not ev.pile_up
+    assert 10.0 <= ev.block_until - ev.collision.time <= 20.0
+    # both were held at zero speed until removal, then re-inserted (fresh vehicles)
+    assert back_at is not None and back_at >= ev.block_until + 2.0 - 1e-6
+    b.step()
+    b.pull()
+    assert b.state.active[[0, 1]].all()  # on the network again after SUMO's next step
+    assert b.generation[0] == 2 and b.generation[1] == 2
+    assert am.removed_total == 2 and am.reinserted_total == 2
+
+
+def test_wrecks_stay_put_while_blocking(ring_net, bridge_factory):
+    n = 4
+    b = bridge_factory(ring_net, n, override=True, lane_change=False)
+    am = Aftermath(b, 10.0, 10.0, 1.0, 40.0, np.random.default_rng(2))
+    _ring_scripted_crash(b)
+    b.step()
+    positions = []
+    for _ in range(120):
+        st = b.pull()
+        cmd = np.where(st.wrecked, 0.0, np.array([20.0, 5.0, 10.0, 10.0]))
+        b.push(cmd)
+        am.on_collisions(b.step(), b.t)
+        am.update(b.t)
+        if st.wrecked[0] and st.active[0]:
+            positions.append((st.pos[0], st.pos[1], st.speed[0], st.speed[1]))
+    positions = np.array(positions)
+    assert len(positions) > 50
+    # after the step of the crash, neither wreck moves
+    assert np.abs(positions[2:, :2] - positions[2, :2]).max() < 1e-9
+    assert np.abs(positions[2:, 2:]).max() == 0.0
+
+
+def test_any_network_netgenerate_grid(tmp_path):
+    from cosim.engine import run
+    from cosim.scenario import scenario_from_dict
+
+    net = tmp_path / "grid.net.xml"
+    subprocess.run([sumo_tool("netgenerate"), "--grid", "--grid.number", "4", "--grid.length", "200",
+                    "--default.lanenumber", "2", "--no-turnarounds", "true", "-o", str(net)],
+                   check=True, capture_output=True)
+    sc = scenario_from_dict({"duration": 300.0, "mode": "cfm", "fleet": {"vehicles": 60},
+                             "network": {"net": str(net)}})
+    res = run(sc, out_dir=tmp_path / "out")
+    assert res.complete
+    assert res.summary["active_at_end"] + res.summary["waiting_for_reinsertion"] == 60
+    # vehicles kept circulating: every driver moved, nobody got stuck at a route end
+    assert (res.vehicles["distance"] > 100).all()

@@ -1,0 +1,69 @@
+"""Pure-CFM runs of the paper's scenario on the real SUMO, end to end."""
+
+import json
+
+import pandas as pd
+import pytest
+
+from cosim.engine import Engine, RunIncomplete, run
+from cosim.scenario import load_scenario
+
+pytestmark = pytest.mark.sumo
+
+
+def test_cfm_ten_minutes_150_vehicles(tmp_path):
+    sc = load_scenario(overrides={"mode": "cfm", "duration": 600.0})
+    res = run(sc, out_dir=tmp_path)
+    s = res.summary
+    assert s["vehicles"] == 150 and s["simulated_time_s"] == pytest.approx(600.0)
+    assert s["active_at_end"] == 150  # nobody left the ring
+    assert s["collisions"] == 0  # SUMO's IDM is collision-free
+    shares = s["class_shares"]
+    assert shares["aggressive"] == pytest.approx(0.19, abs=0.02)
+    assert shares["normal"] == pytest.approx(0.43, abs=0.02)
+    assert shares["conservative"] == pytest.approx(0.38, abs=0.02)
+    # NGSIM-like congested speeds on the 3-lane ring (MODEL.md section 2: about 8-16 m/s)
+    assert 8.0 <= s["mean_speed_at_end"] <= 16.0
+    for name in ("scenario.toml", "collisions.parquet", "vehicles.parquet", "summary.json",
+                 "metadata.json"):
+        assert (tmp_path / name).is_file(), name
+    meta = json.loads((tmp_path / "metadata.json").read_text())
+    assert meta["complete"] is True and meta["seed"] == 1
+    veh = pd.read_parquet(tmp_path / "vehicles.parquet")
+    assert len(veh) == 150
+    assert {"driver", "class", "tau", "alpha", "beta", "v0", "s0", "distance"} <= set(veh.columns)
+    # every vehicle drove: 10 minutes at congested speed is several km
+    assert (veh["distance"] > 2000).all()
+    # the run's scenario.toml runs again as it is
+    again = load_scenario(tmp_path / "scenario.toml")
+    assert again.duration == 600.0 and again.mode == "cfm"
+
+
+def test_same_seed_same_run_other_seed_differs():
+    sc = load_scenario(overrides={"mode": "cfm", "duration": 60.0})
+    a, b = run(sc), run(sc)
+    pd.testing.assert_frame_equal(a.vehicles, b.vehicles)
+    c = run(sc.replace(seed=2))
+    assert not a.vehicles["tau"].equals(c.vehicles["tau"])
+
+
+def test_failure_keeps_partial_results_marked_incomplete(tmp_path, monkeypatch):
+    sc = load_scenario(overrides={"mode": "cfm", "duration": 60.0})
+    eng = Engine(sc, out_dir=tmp_path)
+    real_pull = eng.bridge.pull
+    calls = {"n": 0}
+
+    def failing_pull():
+        calls["n"] += 1
+        if calls["n"] == 200:
+            raise KeyboardInterrupt  # as Ctrl-C would
+        return real_pull()
+
+    monkeypatch.setattr(eng.bridge, "pull", failing_pull)
+    with pytest.raises(RunIncomplete) as exc:
+        eng.run()
+    meta = json.loads((tmp_path / "metadata.json").read_text())
+    assert meta["complete"] is False and meta["status"].startswith("failed")
+    assert 19.0 <= meta["simulated_time_s"] <= 20.1
+    assert (tmp_path / "vehicles.parquet").is_file()  # what was done is kept
+    assert exc.value.results.summary["simulated_time_s"] == meta["simulated_time_s"]

@@ -1,0 +1,102 @@
+"""Scenario files: defaults, overrides, and one clear error per kind of bad input."""
+
+import subprocess
+import sys
+
+import pytest
+
+from cosim.cli import main
+from cosim.config import ConfigError
+from cosim.scenario import dump_scenario, load_scenario, scenario_from_dict
+
+
+def write(tmp_path, text, name="s.toml"):
+    p = tmp_path / name
+    p.write_text(text)
+    return p
+
+
+def test_default_scenario_is_the_paper_study():
+    sc = load_scenario()
+    assert sc.fleet.vehicles == 150
+    assert sc.duration == 5400.0
+    assert sc.net_file.name == "ring_2km.net.xml"
+    assert sc.population.exact_counts == (27, 66, 57)
+
+
+def test_round_trip_through_toml(tmp_path):
+    sc = load_scenario(overrides={"seed": 7, "fcw": "none"})
+    p = write(tmp_path, dump_scenario(sc))
+    again = load_scenario(p)
+    assert again.replace(base_dir="") == sc.replace(base_dir="")
+
+
+@pytest.mark.parametrize(
+    ("text", "field", "hint"),
+    [
+        ("colour = 3\n", "colour", "unknown key"),
+        ("[fleet]\nvehicle = 3\n", "fleet.vehicle", "allowed keys here"),
+        ("duration = \"long\"\n", "duration", "must be a number"),
+        ("[fleet]\nvehicles = 2.5\n", "fleet.vehicles", "must be an integer"),
+        ("[fleet]\nvehicles = true\n", "fleet.vehicles", "must be an integer"),
+        ("duration = -1.0\n", "duration", "(0,"),
+        ("step_length = 5.0\n", "step_length", "[0.001, 1]"),
+        ("mode = \"fast\"\n", "mode", "one of 'dil', 'cfm'"),
+        ("[collisions]\nblock_min = 20.0\nblock_max = 10.0\n", "collisions.block_max", ">= block_min"),
+        ("[population.normal]\nalpha = [2.0, 1.0]\n", "population.normal.alpha", "low <= high"),
+        ("[population]\nexact_counts = [1, 2]\n", "population.exact_counts", "three"),
+        ("[network]\nnet = \"nowhere.net.xml\"\n", "network.net", "no such network file"),
+        ("[network]\nnet = \"no_such_shipped_net\"\n", "network.net", "shipped networks: ring_2km"),
+        ("fleet = 3\n", "fleet", "must be a table"),
+    ],
+)
+def test_bad_input_names_field_value_and_what_is_allowed(tmp_path, text, field, hint):
+    with pytest.raises(ConfigError) as exc:
+        load_scenario(write(tmp_path, text))
+    assert exc.value.field == field
+    assert hint in str(exc.value)
+
+
+def test_malformed_network_files(tmp_path):
+    bad_xml = write(tmp_path, "<net><edge", "broken.net.xml")
+    with pytest.raises(ConfigError, match="not well-formed XML"):
+        load_scenario(write(tmp_path, f'[network]\nnet = "{bad_xml}"\n'))
+    not_net = write(tmp_path, "<routes/>", "routes.net.xml")
+    with pytest.raises(ConfigError, match="not a SUMO network"):
+        load_scenario(write(tmp_path, f'[network]\nnet = "{not_net}"\n'))
+    empty = write(tmp_path, "<net/>", "empty.net.xml")
+    with pytest.raises(ConfigError, match="no drivable lanes"):
+        load_scenario(write(tmp_path, f'[network]\nnet = "{empty}"\n'))
+
+
+def test_invalid_toml(tmp_path):
+    with pytest.raises(ConfigError, match="not valid TOML"):
+        load_scenario(write(tmp_path, "duration = = 3\n"))
+    with pytest.raises(ConfigError, match="no such file"):
+        load_scenario(tmp_path / "missing.toml")
+
+
+def test_fleet_too_large_for_exact_counts_is_an_error():
+    with pytest.raises(ConfigError, match="must sum to the number of vehicles"):
+        from cosim.engine import Engine
+
+        Engine(scenario_from_dict({"fleet": {"vehicles": 10},
+                                   "population": {"exact_counts": [27, 66, 57]}}))
+
+
+def test_cli_bad_input_exit_code_2_without_traceback(tmp_path, capsys):
+    rc = main(["run", str(write(tmp_path, "[fleet]\nvehicles = -3\n")), "--out", str(tmp_path / "o")])
+    err = capsys.readouterr().err
+    assert rc == 2
+    assert "fleet.vehicles = -3" in err and "Traceback" not in err
+    assert not (tmp_path / "o").exists()  # nothing written before the input is valid
+    rc = main(["run", "--set", "radio.nonsense=1", "--out", str(tmp_path / "o")])
+    assert rc == 2
+
+
+def test_cli_subprocess_exit_code():
+    r = subprocess.run([sys.executable, "-m", "cosim.cli", "run", "--duration", "0"],
+                       capture_output=True, text=True)
+    assert r.returncode == 2
+    assert "duration = 0.0 is invalid" in r.stderr
+    assert "Traceback" not in r.stderr
