@@ -1,0 +1,172 @@
+"""Collision attribution (MODEL.md sections 2 and 8): who is at fault, their class, the cause.
+
+A pure function over a table of collision events, one row per collision, with the context the
+engine records at the crash. ``collider`` is the vehicle that ran into ``victim`` (in a rear-end
+crash the follower, SUMO's "collider").
+
+Input columns (required unless a default is given):
+
+==========================  ====================================================================
+collider, victim            int rows (or ids) of the two vehicles
+collider_class              class of the collider (name or int code)
+victim_class                class of the victim (needed only when a cut-in blames the cutter)
+collider_distracted         bool: collider's driver was distracted (eyes off road) at the crash
+victim_accel                float, m/s^2: victim's acceleration at the crash (< 0 braking)
+victim_emergency            bool: victim was in its FCW emergency state (default False)
+victim_wrecked              bool: victim had already crashed and stood as a wreck (default False)
+victim_lane_change_age      float, s: time since the victim changed lane into the collider's lane
+                            (NaN/inf: no such lane change); or a bool column ``victim_cut_in``
+collider_thw                float, s: collider's time headway shortly before the crash (the
+                            engine's choice of "shortly", e.g. 2 s before; NaN: unknown)
+collider_emergency          bool: collider was in its emergency state (default False; reported)
+==========================  ====================================================================
+
+Factors (all reported as bool columns ``f_<cause>``, several can hold at once):
+
+- ``pile-up``: the victim was already a wreck;
+- ``cut-in``: the victim changed lane into the collider's lane within ``cut_in_window`` s;
+- ``distraction``: the collider was distracted;
+- ``leader-hard-braking``: the victim braked at least ``hard_brake_decel`` or was in its emergency
+  state;
+- ``aggressive-driving``: the collider was attentive and its headway before the crash was below
+  ``short_headway``.
+
+The ``cause`` is the first factor that holds in ``priority`` (default: pile-up, cut-in,
+distraction, leader-hard-braking, aggressive-driving), else ``other``. Rationale of the default
+order: pile-up and cut-in describe the kind of crash whatever the follower did; among the human
+factors the at-fault driver's own distraction ranks above the leader's braking (an attentive
+driver at a normal headway avoids most hard-braking leaders), and short headway is what remains
+when the driver was attentive and the leader did not brake hard.
+
+The driver at fault is the collider (the follower), except in a cut-in crash when
+``cut_in_fault = "cutter"`` (default): the vehicle that cut in took away the follower's gap.
+Defaults: ``hard_brake_decel`` 3.0 m/s^2, above every class's comfortable deceleration of
+MODEL.md 3 (at most 2.73 m/s^2); ``short_headway`` 2.0 s, the aggressive-class boundary of
+MODEL.md 3; ``cut_in_window`` 3.0 s, about twice the 1.4 s perception-reaction time (MODEL.md 4.3).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass
+from typing import Literal
+
+import numpy as np
+import pandas as pd
+
+from cosim.config import check, check_range
+from cosim.metrics.histogram import CLASSES
+
+CAUSES = ("pile-up", "cut-in", "distraction", "leader-hard-braking", "aggressive-driving")
+"""the attributable causes; ``other`` when none holds"""
+
+
+@dataclass(frozen=True)
+class AttributionParams:
+    """Collision attribution rule (see the module docstring for the definitions)."""
+
+    hard_brake_decel: float = 3.0
+    """m/s^2: a victim braking at least this hard is 'leader hard braking'"""
+    short_headway: float = 2.0
+    """s: an attentive collider's headway below this before the crash is 'aggressive driving'"""
+    cut_in_window: float = 3.0
+    """s: a lane change of the victim into the collider's lane this recent makes a cut-in"""
+    cut_in_fault: Literal["cutter", "follower"] = "cutter"
+    """who is at fault in a cut-in crash"""
+    priority: tuple[str, ...] = CAUSES
+    """order in which the factors decide the cause"""
+
+    def __post_init__(self) -> None:
+        check_range("hard_brake_decel", self.hard_brake_decel, 0.0, 30.0, lo_open=True)
+        check_range("short_headway", self.short_headway, 0.0, 100.0)
+        check_range("cut_in_window", self.cut_in_window, 0.0, 600.0)
+        check(self.cut_in_fault in ("cutter", "follower"), "cut_in_fault", self.cut_in_fault,
+              "must be 'cutter' or 'follower'")
+        check(len(set(self.priority)) == len(self.priority) and set(self.priority) <= set(CAUSES),
+              "priority", list(self.priority),
+              "must be distinct causes from: " + ", ".join(CAUSES))
+
+
+def _col(df: pd.DataFrame, name: str, default=None, dtype=float) -> np.ndarray:
+    if name in df.columns:
+        return df[name].to_numpy(dtype=dtype, na_value=np.nan if dtype is float else False)
+    if default is None:
+        raise KeyError(f"collision table needs a column {name!r}; it has: {', '.join(df.columns)}")
+    return np.full(len(df), default, dtype=dtype)
+
+
+def _class_names(values, classes: Sequence[str]) -> np.ndarray:
+    v = np.asarray(values)
+    if v.dtype.kind in "iu":
+        return np.asarray(classes, dtype=object)[v]
+    return v.astype(object)
+
+
+def attribute_collisions(events: pd.DataFrame, params: AttributionParams | None = None,
+                         classes: Sequence[str] = CLASSES) -> pd.DataFrame:
+    """Attribute each collision: the at-fault vehicle, its class and the cause.
+
+    Parameters
+    ----------
+    events : DataFrame, one row per collision, columns as in the module docstring (any other
+        columns, e.g. time, position, speeds, ids, are passed through)
+    params : AttributionParams
+    classes : class names for integer class codes
+
+    Returns
+    -------
+    DataFrame: the input columns plus ``at_fault`` (row/id), ``at_fault_class`` (str),
+    ``cause`` (str: one of CAUSES or 'other') and the factor flags ``f_pile_up``, ``f_cut_in``,
+    ``f_distraction``, ``f_leader_hard_braking``, ``f_aggressive_driving`` (bool).
+    """
+    p = AttributionParams() if params is None else params
+    out = events.copy()
+    n = len(events)
+    if n == 0:
+        for c in ("at_fault", "at_fault_class", "cause"):
+            out[c] = pd.Series(dtype=object)
+        for cause in CAUSES:
+            out["f_" + cause.replace("-", "_")] = pd.Series(dtype=bool)
+        out["at_fault_class"] = out["at_fault_class"].astype("string")
+        out["cause"] = out["cause"].astype("string")
+        return out
+    distracted = _col(events, "collider_distracted", dtype=bool)
+    accel = _col(events, "victim_accel")
+    thw = _col(events, "collider_thw", np.nan)
+    v_emerg = _col(events, "victim_emergency", False, bool)
+    wrecked = _col(events, "victim_wrecked", False, bool)
+    if "victim_cut_in" in events.columns:
+        cut_in = _col(events, "victim_cut_in", dtype=bool)
+    else:
+        age = _col(events, "victim_lane_change_age", np.nan)
+        with np.errstate(invalid="ignore"):
+            cut_in = (age >= 0.0) & (age <= p.cut_in_window)
+    with np.errstate(invalid="ignore"):
+        factors = {
+            "pile-up": wrecked,
+            "cut-in": cut_in,
+            "distraction": distracted,
+            "leader-hard-braking": (accel <= -p.hard_brake_decel) | v_emerg,
+            "aggressive-driving": ~distracted & (thw < p.short_headway),
+        }
+    conds = [factors[c] for c in p.priority]
+    cause = np.select(conds, list(p.priority), default="other") if conds else np.full(n, "other")
+    cause = np.asarray(cause, dtype=object)
+    blame_victim = (cause == "cut-in") & (p.cut_in_fault == "cutter")
+    collider = events["collider"].to_numpy()
+    victim = events["victim"].to_numpy()
+    coll_cls = _class_names(events["collider_class"].to_numpy(), classes)
+    if blame_victim.any():
+        if "victim_class" not in events.columns:
+            raise KeyError("collision table needs a column 'victim_class' when a cut-in crash "
+                           "blames the vehicle that cut in (cut_in_fault = 'cutter')")
+        vic_cls = _class_names(events["victim_class"].to_numpy(), classes)
+    else:
+        vic_cls = coll_cls
+    out["at_fault"] = np.where(blame_victim, victim, collider)
+    out["at_fault_class"] = pd.Series(np.where(blame_victim, vic_cls, coll_cls),
+                                      index=out.index, dtype="string")
+    out["cause"] = pd.Series(cause, index=out.index, dtype="string")
+    for c in CAUSES:
+        out["f_" + c.replace("-", "_")] = factors[c]
+    return out

@@ -1,0 +1,51 @@
+"""Time headway and time-to-collision (MODEL.md section 8), vectorised over vehicles.
+
+Both return NaN where the quantity is undefined, never a sentinel: time headway needs v > 0 and a
+finite gap >= 0; TTC additionally needs the follower to be closing (v > v_leader). A negative gap
+(overlap at a crash) is undefined too.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+
+def time_headway(gap, v) -> np.ndarray:
+    """Time headway tau = s / v.
+
+    Parameters
+    ----------
+    gap : (n,) float, m     bumper-to-bumper gap to the leader (NaN: no leader)
+    v : (n,) float, m/s     follower speed
+
+    Returns
+    -------
+    (n,) float, s; NaN where v <= 0, the gap is negative or not finite.
+    """
+    gap = np.asarray(gap, dtype=float)
+    v = np.asarray(v, dtype=float)
+    ok = (v > 0.0) & (gap >= 0.0) & np.isfinite(gap)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        return np.where(ok, gap / np.where(ok, v, 1.0), np.nan)
+
+
+def ttc(gap, v, v_leader) -> np.ndarray:
+    """Time-to-collision TTC = s / (v - v_leader), defined only while closing.
+
+    Parameters
+    ----------
+    gap : (n,) float, m         bumper-to-bumper gap (NaN: no leader)
+    v : (n,) float, m/s         follower speed
+    v_leader : (n,) float, m/s  leader speed
+
+    Returns
+    -------
+    (n,) float, s; NaN where v <= 0, v <= v_leader (not closing), or the gap is negative or not
+    finite.
+    """
+    gap = np.asarray(gap, dtype=float)
+    v = np.asarray(v, dtype=float)
+    closing = v - np.asarray(v_leader, dtype=float)
+    ok = (v > 0.0) & (closing > 0.0) & (gap >= 0.0) & np.isfinite(gap)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        return np.where(ok, gap / np.where(ok, closing, 1.0), np.nan)
