@@ -269,7 +269,7 @@ def knipling(R, vF, aF, vL, aL, params: KniplingParams) -> np.ndarray:
         (vL_ < vF_) & (aL_ < -params.lead_braking_decel)
     )
     with np.errstate(invalid="ignore"):
-        return valid & threat & (R_ <= rw)
+        return valid & threat & (rw >= R_)
 
 
 # --------------------------------------------------------------------------------------------
@@ -280,7 +280,7 @@ def honda(R, vF, aF, vL, aL, params: HondaParams) -> np.ndarray:
     """Honda: alert when closing and R <= time_gain * (v_F - v_L) + offset. (n,) bool."""
     valid, R, vF, _, vL, _ = _inputs(R, vF, aF, vL, aL)
     vrel = vF - vL
-    return valid & (vrel > 0.0) & (R <= params.time_gain * vrel + params.offset)
+    return valid & (vrel > 0.0) & (params.time_gain * vrel + params.offset >= R)
 
 
 def mazda_distance(vF, vL, params: MazdaParams) -> np.ndarray:
@@ -294,4 +294,4 @@ def mazda_distance(vF, vL, params: MazdaParams) -> np.ndarray:
 def mazda(R, vF, aF, vL, aL, params: MazdaParams) -> np.ndarray:
     """Mazda: alert when closing and R <= d_br. (n,) bool."""
     valid, R, vF, _, vL, _ = _inputs(R, vF, aF, vL, aL)
-    return valid & (vF > vL) & (R <= mazda_distance(vF, vL, params))
+    return valid & (vF > vL) & (mazda_distance(vF, vL, params) >= R)

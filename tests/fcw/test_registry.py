@@ -16,7 +16,7 @@ BUILTINS = {"none", "camp", "camp-alt", "nhtsa", "nhtsa-early", "nhtsa-intermedi
 
 
 def test_builtin_names():
-    assert BUILTINS <= set(registry.names())
+    assert set(registry.names()) >= BUILTINS
     assert list(registry.names()) == sorted(registry.names())
 
 

@@ -75,7 +75,8 @@ def test_histogram_counts_density_median():
         h.add(x[chunk], cls[chunk])
     h.add(np.array([nan, 12.0, -1.0]), np.array([0, 0, 0]))  # NaN skipped, over/underflow
     assert h.total("all") == 20002
-    assert h.overflow(0) == 1 and h.underflow(0) == 1
+    assert h.overflow(0) == 1
+    assert h.underflow(0) == 1
     for k, name in enumerate(CLASSES):
         xs = x[cls == k]
         assert h.counts(name).sum() == xs.size
@@ -83,7 +84,8 @@ def test_histogram_counts_density_median():
         assert h.median(name) == pytest.approx(np.median(xs), abs=0.05)
     d = h.density("normal")
     assert (d * h.width).sum() == pytest.approx(1.0)
-    assert h.quantile(1.0, 0) == np.inf and h.quantile(0.0, 0) == -np.inf
+    assert h.quantile(1.0, 0) == np.inf
+    assert h.quantile(0.0, 0) == -np.inf
 
 
 def test_histogram_names_roundtrip_merge_and_errors():
@@ -158,7 +160,8 @@ def test_warning_log_threshold_is_configurable_and_instant_rule():
 
 def test_warning_log_censored_and_empty():
     empty = WarningLog().frame()
-    assert len(empty) == 0 and "positive" in empty.columns
+    assert len(empty) == 0
+    assert "positive" in empty.columns
     log = WarningLog(WarningRuleParams(horizon=10.0))
     log.add(5.0, np.array([3]), "nhtsa-early", np.array(["normal"]), 2.0, 1.0, 1.0, 0.8,
             host_ids=["veh3"])
@@ -263,7 +266,8 @@ def test_attribution_missing_columns_and_empty():
     with pytest.raises(KeyError, match="collider_distracted"):
         attribute_collisions(events().drop(columns=["collider_distracted"]))
     empty = attribute_collisions(events().iloc[:0])
-    assert len(empty) == 0 and "cause" in empty.columns
+    assert len(empty) == 0
+    assert "cause" in empty.columns
     # bool cut-in column instead of an age
     ev = events().drop(columns=["victim_lane_change_age"]).assign(victim_cut_in=False)
     assert "cut-in" not in attribute_collisions(ev)["cause"].tolist()
@@ -283,11 +287,13 @@ def test_summary_tables_counts_and_text():
     assert df.loc["conservative", "leader_hard_braking"] == 1
     assert df.loc["total", "collisions"] == 7
     assert df.loc["total", "drivers"] == 150
-    assert df.loc["aggressive", "warnings"] == 1 and df.loc["aggressive", "positive"] == 1
+    assert df.loc["aggressive", "warnings"] == 1
+    assert df.loc["aggressive", "positive"] == 1
     assert df.loc["total", "ratio"] == pytest.approx(1 / 3)
     assert np.isnan(summary_tables(None, None, [1, 2, 3])[0].loc["normal", "ratio"])
     assert "camp" in text.splitlines()[0]
-    assert "aggressive" in text and "ratio" in text
+    assert "aggressive" in text
+    assert "ratio" in text
     json.dumps(table_records(df))  # JSON-ready
     with pytest.raises(ValueError, match="n_by_class"):
         summary_tables(None, None, [1, 2])
