@@ -149,7 +149,10 @@ class Engine:
                     self.bridge.insert_fleet_evenly(sc.fleet.depart_speed)
                     self._loop(n_steps, bar)
                 finally:
-                    self.bridge.close()
+                    try:
+                        self.bridge.update_odometer()
+                    finally:
+                        self.bridge.close()
         except (KeyboardInterrupt, Exception) as err:  # keep what was done, mark it incomplete
             error = err
         finally:
@@ -165,21 +168,30 @@ class Engine:
 
     def _loop(self, n_steps: int, bar) -> None:
         bridge = self.bridge
-        dt = self.sc.step_length
+        sc = self.sc
+        # cfm mode without observers reads SUMO only when a statistic is sampled
+        every = 1 if self.needs_state_every_step else max(
+            1, int(round(sc.output.headway_every / sc.step_length)))
         last_bar = 0
-        for _ in range(n_steps):
+        for k in range(n_steps):
             collisions = bridge.step()
             self.t = bridge.t
             self.steps_done += 1
             if self.steps_done > 1:  # the first step only inserts the fleet
                 self._record_crashes(self.aftermath.on_collisions(collisions, self.t))
             self.aftermath.update(self.t)
-            self.env.run(until=self.t + 1e-9) if self.t > self.env.now else None
-            bridge.pull()
+            env = self.env
+            while env.peek() <= self.t:  # SimPy events due by now (radio, distraction, ...)
+                env.step()
+            if every == 1 or k % every == 0:
+                bridge.pull(read_accel=every > 1)
             if bar is not None and int(self.t) > last_bar:
                 bar.update(int(self.t) - last_bar)
                 last_bar = int(self.t)
-        del dt
+
+    @property
+    def needs_state_every_step(self) -> bool:
+        return self.sc.mode == "dil" or getattr(self.sc.fcw, "algorithm", "none") != "none"
 
     # ------------------------------------------------------------------ outputs
     def _results(self, wall: float, error: BaseException | None) -> Results:

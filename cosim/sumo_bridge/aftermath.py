@@ -22,6 +22,8 @@ import numpy as np
 
 from cosim.sumo_bridge.bridge import Collision, SumoBridge
 
+_EMPTY = np.zeros(0, dtype=np.int64)
+
 
 @dataclass
 class CrashEvent:
@@ -50,6 +52,7 @@ class Aftermath:
         n = self.bridge.n
         self.clear_at = np.full(n, np.inf)
         self.reinsert_at = np.full(n, np.inf)
+        self._next = np.inf  # s, the next time update() has work
 
     def on_collisions(self, collisions: list[Collision], t: float) -> list[CrashEvent]:
         """Register the step's collisions; return the new crashes."""
@@ -65,6 +68,7 @@ class Aftermath:
                 st.wrecked[r] = True
                 self.clear_at[r] = t + duration
             self.bridge.hold(np.array(rows))
+            self._next = min(self._next, t + duration)
             ev = CrashEvent(c, pile_up=b_wrecked, block_until=t + duration)
             self.crashes.append(ev)
             new.append(ev)
@@ -75,6 +79,9 @@ class Aftermath:
 
         Returns (removed rows, re-inserted rows) of this step.
         """
+        st = self.bridge.state
+        if t + 1e-9 < self._next and not self.bridge.departed_rows:
+            return _EMPTY, _EMPTY
         due = np.flatnonzero(self.clear_at <= t + 1e-9)
         if due.size:
             self.bridge.remove(due)
@@ -82,9 +89,10 @@ class Aftermath:
             self.reinsert_at[due] = t + self.reinsert_delay
             self.removed_total += due.size
         # drivers whose vehicle left the network on its own (dead-end networks) wait too
-        st = self.bridge.state
-        left = np.flatnonzero(~st.active & ~st.pending & ~np.isfinite(self.reinsert_at) & ~np.isfinite(self.clear_at))
-        self.reinsert_at[left] = t
+        for r in self.bridge.departed_rows:
+            if not st.active[r] and not st.pending[r]:
+                self.reinsert_at[r] = t
+        self.bridge.departed_rows.clear()
         back = []
         for r in np.flatnonzero(self.reinsert_at <= t + 1e-9):
             lane, pos, gap, speed = self.bridge.largest_gap()
@@ -94,6 +102,9 @@ class Aftermath:
             self.reinsert_at[r] = np.inf
             back.append(int(r))
         self.reinserted_total += len(back)
+        self._next = min(self.clear_at.min(), self.reinsert_at.min())
+        if np.isfinite(self.reinsert_at).any():
+            self._next = t  # someone is waiting for a gap: look again next step
         return due, np.asarray(back, dtype=np.int64)
 
     @property

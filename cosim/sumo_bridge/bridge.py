@@ -155,6 +155,10 @@ class SumoBridge:
         if self._drive_lanes.size == 0:
             raise ValueError(f"{self.net_file}: no lane allows passenger cars")
         self._lane_ids = list(self.lanes.ids)
+        edge_code = {e: i for i, e in enumerate(dict.fromkeys(self.lanes.edge))}
+        self._lane_edge = np.array([edge_code[e] for e in self.lanes.edge])
+        self.departed_rows: list[int] = []  # rows whose vehicle reached the end of its route
+        self._odo_base = np.zeros(n)  # m driven by the driver's earlier (removed) vehicles
         self._min_gap = np.full(n, MIN_GAP)
         self._length = np.full(n, 4.5)
 
@@ -193,6 +197,11 @@ class SumoBridge:
         self._started = True
         self.v = api.vehicle
         self.sim = api.simulation
+        self._get_pos = self._fast("getLanePosition")
+        self._get_speed = self._fast("getSpeed")
+        self._get_accel = self._fast("getAcceleration")
+        self._get_leader = self.v.getLeader
+        self._set_speed = self._fast("setSpeed")
 
     def close(self) -> None:
         if self._started:
@@ -269,6 +278,7 @@ class SumoBridge:
             if vid is None:
                 continue
             try:
+                self._odo_base[row] += max(0.0, self.v.getDistance(vid))
                 self.v.remove(vid, reason=self.api.constants.REMOVE_VAPORIZED)
             except self.api.TraCIException:
                 pass
@@ -316,43 +326,54 @@ class SumoBridge:
         return best
 
     # ----------------------------------------------------------------- per step
-    def pull(self) -> FleetState:
-        """Read every vehicle's state into :attr:`state` (one pass of bulk getters)."""
+    def _fast(self, name: str):
+        """libsumo's raw C++ binding of ``vehicle.<name>`` (skips a Python wrapper per call)."""
+        raw = getattr(getattr(self.api, "_libsumo", None), f"vehicle_{name}", None)
+        return raw if raw is not None else getattr(self.v, name)
+
+    def pull(self, read_accel: bool = False) -> FleetState:
+        """Read every vehicle's state into :attr:`state` (one pass of bulk getters).
+
+        ``read_accel``: ask SUMO for the acceleration (when the previous step was not pulled);
+        otherwise it is the speed difference over the step (exact for SUMO's Euler update).
+        """
         st = self.state
-        row_of = self.row_of
         get_ids = self.api.lane.getLastStepVehicleIDs
-        lane_rows: list[int] = []
-        lane_idx: list[int] = []
+        all_ids: list[str] = []
+        nonempty: list[int] = []
+        counts: list[int] = []
         for li, lid in enumerate(self._lane_ids):
             ids = get_ids(lid)
             if ids:
-                lane_rows.extend(row_of[v] for v in ids)
-                lane_idx.extend([li] * len(ids))
-        rows = np.fromiter(lane_rows, np.int64, len(lane_rows))
-        lanes = np.fromiter(lane_idx, np.int64, len(lane_idx))
+                all_ids.extend(ids)
+                nonempty.append(li)
+                counts.append(len(ids))
+        m = len(all_ids)
+        rows = np.fromiter(map(self.row_of.__getitem__, all_ids), np.int64, m)
+        lanes = np.repeat(np.asarray(nonempty, np.int64), counts)
         st.pending[rows] = False
         st.active[rows] = True
-        prev_lane = st.lane[rows].copy()
+        prev_lane = st.lane[rows]
         st.lane[rows] = lanes
         changed = (prev_lane >= 0) & (prev_lane != lanes)
         if changed.any():
-            # an edge-to-edge transition on the same lane index is not a lane change
-            same_idx = self.lanes.index_in_edge[prev_lane[changed]] == self.lanes.index_in_edge[lanes[changed]]
-            same_edge = np.array([self.lanes.edge[a] == self.lanes.edge[b]
-                                  for a, b in zip(prev_lane[changed], lanes[changed])])
-            lc = same_edge & ~same_idx
+            # a lane change keeps the edge and changes the lane index; edge-to-edge is not one
+            a, b = prev_lane[changed], lanes[changed]
+            lc = (self._lane_edge[a] == self._lane_edge[b]) & (
+                self.lanes.index_in_edge[a] != self.lanes.index_in_edge[b])
             st.last_lane_change[rows[changed][lc]] = self.t
-        ids = self.ids
-        get_pos = self.v.getLanePosition
-        pos = np.fromiter((get_pos(ids[r]) for r in rows), float, rows.size)
+        pos = np.fromiter(map(self._get_pos, all_ids), float, m)
         st.pos[rows] = pos
         if not self.override:
-            get_speed = self.v.getSpeed
-            st.speed[rows] = np.fromiter((get_speed(ids[r]) for r in rows), float, rows.size)
-        st.accel[rows] = (st.speed[rows] - self._prev_speed[rows]) / self.dt
-        st.odometer[rows] += st.speed[rows] * self.dt  # Euler: SUMO moved speed * dt
+            st.speed[rows] = np.fromiter(map(self._get_speed, all_ids), float, m)
+        if read_accel:
+            st.accel[rows] = np.fromiter(map(self._get_accel, all_ids), float, m)
+        else:
+            st.accel[rows] = (st.speed[rows] - self._prev_speed[rows]) / self.dt
         self._prev_speed[rows] = st.speed[rows]
-        st.x[rows], st.y[rows], st.heading[rows], st.curvature[rows] = self.lanes.pose(lanes, pos, self._length[rows])
+        st.x[rows], st.y[rows], st.heading[rows], st.curvature[rows] = self.lanes.pose(
+            lanes, pos, self._length[rows])
+        row_of = self.row_of
         # leaders: the next vehicle in the same lane; the lane's front-most asks SUMO
         leader = np.full(rows.size, -1, np.int64)
         gap = np.full(rows.size, np.inf)
@@ -362,10 +383,10 @@ class SumoBridge:
             leader[nxt] = rows[nxt + 1]
             gap[nxt] = pos[nxt + 1] - self._length[rows[nxt + 1]] - pos[nxt]
             last = np.flatnonzero(np.concatenate([~same, [True]]))
-            get_leader = self.v.getLeader
-            for j in last:
+            get_leader = self._get_leader
+            for j in last.tolist():
                 r = rows[j]
-                res = get_leader(ids[r], self.lookahead)
+                res = get_leader(all_ids[j], self.lookahead)
                 if res and res[0] in row_of:
                     leader[j] = row_of[res[0]]
                     gap[j] = res[1] + self._min_gap[r]
@@ -380,11 +401,12 @@ class SumoBridge:
     def push(self, speed: np.ndarray) -> None:
         """Command the speed (m/s) of every active, overridden vehicle for the next step."""
         st = self.state
-        set_speed = self.v.setSpeed
+        set_speed = self._set_speed
         ids = self.ids
         act = np.flatnonzero(st.active)
-        for r, s in zip(act.tolist(), speed[act].tolist()):
-            set_speed(ids[r], s)
+        speed = np.where(st.wrecked, 0.0, speed)  # wrecks stay put
+        for r, v in zip(act.tolist(), speed[act].tolist()):
+            set_speed(ids[r], v)
         st.speed[act] = speed[act]
 
     def hold(self, rows: np.ndarray) -> None:
@@ -415,6 +437,7 @@ class SumoBridge:
                 self.ids[row] = None
                 st.active[row] = False
                 st.lane[row] = -1
+                self.departed_rows.append(row)
         if self.t + 1e-9 >= self._next_route_check:
             self._extend_routes()
             self._next_route_check = self.t + self._route_check_every
@@ -438,6 +461,14 @@ class SumoBridge:
                 self._routes[row] = new
             except self.api.TraCIException:
                 pass
+
+    def update_odometer(self) -> np.ndarray:
+        """Distance driven by every driver so far, m (SUMO's getDistance over all its vehicles)."""
+        st = self.state
+        st.odometer[:] = self._odo_base
+        for r in np.flatnonzero(st.active):
+            st.odometer[r] += max(0.0, self.v.getDistance(self.ids[r]))
+        return st.odometer
 
     # ----------------------------------------------------------------- checks
     def getters_snapshot(self) -> dict[str, np.ndarray]:

@@ -50,20 +50,20 @@ def test_same_seed_same_run_other_seed_differs():
 def test_failure_keeps_partial_results_marked_incomplete(tmp_path, monkeypatch):
     sc = load_scenario(overrides={"mode": "cfm", "duration": 60.0})
     eng = Engine(sc, out_dir=tmp_path)
-    real_pull = eng.bridge.pull
+    real_step = eng.bridge.step
     calls = {"n": 0}
 
-    def failing_pull():
+    def failing_step():
         calls["n"] += 1
-        if calls["n"] == 200:
-            raise KeyboardInterrupt  # as Ctrl-C would
-        return real_pull()
+        if calls["n"] == 201:
+            raise KeyboardInterrupt  # as Ctrl-C would, after 200 steps (20 s)
+        return real_step()
 
-    monkeypatch.setattr(eng.bridge, "pull", failing_pull)
+    monkeypatch.setattr(eng.bridge, "step", failing_step)
     with pytest.raises(RunIncomplete) as exc:
         eng.run()
     meta = json.loads((tmp_path / "metadata.json").read_text())
     assert meta["complete"] is False and meta["status"].startswith("failed")
-    assert 19.0 <= meta["simulated_time_s"] <= 20.1
+    assert meta["simulated_time_s"] == pytest.approx(20.0)
     assert (tmp_path / "vehicles.parquet").is_file()  # what was done is kept
     assert exc.value.results.summary["simulated_time_s"] == meta["simulated_time_s"]

@@ -1,0 +1,77 @@
+"""Wall time of cosim's modes against plain SUMO on the same scenario, in the same invocation.
+
+    python benchmarks/bench_modes.py [--duration 900] [--repeat 3] [--modes cfm,dil] [--fcw camp]
+
+Plain SUMO: the same network, the same 150 vTypes (SUMO's IDM with each driver's parameters) and
+the same evenly spaced fleet, stepped with libsumo.simulationStep() and nothing else (set-up not
+timed). Each cosim mode runs the full engine (cosim.run) for the same simulated time. Runs are
+interleaved and repeated; the table shows the median wall time and its ratio to plain SUMO's.
+These machines are shared and noisy: only the ratios mean something.
+"""
+
+from __future__ import annotations
+
+import argparse
+import statistics
+import tempfile
+import time
+
+from cosim.engine import Engine
+from cosim.scenario import load_scenario
+
+
+def plain_sumo(sc) -> float:
+    eng = Engine(sc.replace(mode="cfm"), progress=False)
+    b = eng.bridge
+    n_steps = int(round(sc.duration / sc.step_length))
+    with tempfile.TemporaryDirectory() as tmp:
+        b.start(eng.driver_types(), tmp)
+        try:
+            b.insert_fleet_evenly(sc.fleet.depart_speed)
+            step = b.api.simulationStep
+            t0 = time.perf_counter()
+            for _ in range(n_steps):
+                step()
+            return time.perf_counter() - t0
+        finally:
+            b.close()
+
+
+def cosim_mode(sc, mode: str, fcw: str) -> float:
+    from cosim.scenario import scenario_from_dict, scenario_to_dict
+
+    d = scenario_to_dict(sc)
+    d["mode"] = mode
+    d["fcw"]["algorithm"] = fcw
+    s2 = scenario_from_dict(d, base_dir=sc.base_dir)
+    t0 = time.perf_counter()
+    Engine(s2, progress=False).run()
+    return time.perf_counter() - t0
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--duration", type=float, default=900.0)
+    ap.add_argument("--repeat", type=int, default=3)
+    ap.add_argument("--modes", default="cfm")
+    ap.add_argument("--fcw", default="none")
+    args = ap.parse_args()
+    sc = load_scenario(overrides={"duration": args.duration})
+    modes = [m for m in args.modes.split(",") if m]
+    times: dict[str, list[float]] = {"plain SUMO": [], **{m: [] for m in modes}}
+    for _ in range(args.repeat):
+        times["plain SUMO"].append(plain_sumo(sc))
+        for m in modes:
+            times[m].append(cosim_mode(sc, m, args.fcw))
+    base = statistics.median(times["plain SUMO"])
+    steps = int(round(sc.duration / sc.step_length))
+    print(f"{sc.fleet.vehicles} vehicles, {sc.duration:.0f} s simulated ({steps} steps), "
+          f"fcw={args.fcw}, median of {args.repeat}")
+    print(f"{'run':<12} {'wall s':>8} {'us/step':>9} {'ratio':>7}")
+    for name, ts in times.items():
+        med = statistics.median(ts)
+        print(f"{name:<12} {med:8.2f} {med / steps * 1e6:9.0f} {med / base:7.2f}")
+
+
+if __name__ == "__main__":
+    main()
