@@ -129,6 +129,9 @@ class Scenario:
     fcw: FcwParams = field(default_factory=FcwParams)
     collisions: CollisionParams = field(default_factory=CollisionParams)
     output: OutputParams = field(default_factory=OutputParams)
+    population_file: str = ""
+    """a TOML file whose [population] table (e.g. from `cosim ngsim analyze`) replaces the
+    defaults; keys of the scenario's own [population] table still win"""
     base_dir: str = ""
     """directory relative network paths are resolved against (the scenario file's; not a TOML key)"""
 
@@ -183,6 +186,28 @@ def scenario_from_dict(data: dict[str, Any], base_dir: str | Path = "") -> Scena
         raise ConfigError("base_dir", data["base_dir"], "is not a scenario key")
     if isinstance(data.get("fcw"), str):
         data["fcw"] = {"algorithm": data["fcw"]}
+    pop_file = data.get("population_file")
+    if pop_file:
+        if not isinstance(pop_file, str):
+            raise ConfigError("population_file", pop_file, "must be a path to a TOML file")
+        pf = Path(pop_file).expanduser()
+        if not pf.is_absolute() and base_dir:
+            pf = Path(base_dir) / pf
+        try:
+            included = read_toml(pf)
+        except ConfigError as err:
+            raise ConfigError("population_file", pop_file, err.allowed) from None
+        if not isinstance(included.get("population"), dict):
+            raise ConfigError("population_file", pop_file, "has no [population] table")
+        own = data.get("population", {})
+        if not isinstance(own, dict):
+            raise ConfigError("population", own, "must be a table")
+        merged = {**included["population"], **own}
+        for cls in ("aggressive", "normal", "conservative"):
+            if isinstance(included["population"].get(cls), dict) and isinstance(own.get(cls), dict):
+                merged[cls] = {**included["population"][cls], **own[cls]}
+        data["population"] = merged
+        data["population_file"] = str(pf.resolve())
     sc = from_dict(Scenario, data)
     sc = dataclasses.replace(sc, base_dir=str(base_dir))
     validate_network(sc)

@@ -100,3 +100,19 @@ def test_cli_subprocess_exit_code():
     assert r.returncode == 2
     assert "duration = 0.0 is invalid" in r.stderr
     assert "Traceback" not in r.stderr
+
+
+def test_population_file_from_ngsim_analysis_is_used(tmp_path):
+    (tmp_path / "pop.toml").write_text(
+        '[population]\ntau_shape = 6.5\ntau_scale = 0.39\n[population.normal]\n'
+        'alpha = [0.5, 0.9]\nbeta = [0.4, 0.95]\n')
+    sc = load_scenario(write(tmp_path, 'population_file = "pop.toml"\n[population]\n'
+                                       'exact_counts = []\n'))
+    assert sc.population.tau_shape == 6.5 and sc.population.tau_scale == 0.39
+    assert sc.population.normal.alpha == (0.5, 0.9)
+    assert sc.population.exact_counts == ()
+    # a round trip keeps the merged values, with the include recorded
+    again = load_scenario(write(tmp_path, dump_scenario(sc), "again.toml"))
+    assert again.population == sc.population
+    with pytest.raises(ConfigError, match="population_file"):
+        load_scenario(write(tmp_path, 'population_file = "missing.toml"\n', "bad.toml"))
