@@ -88,8 +88,8 @@ class FuzzySystem:
 def _class_params(cls: int | str, params: DriverParams | FuzzyClassParams | None) -> FuzzyClassParams:
     if isinstance(params, FuzzyClassParams):
         return params
-    code = CLASS_NAMES.index(cls) if isinstance(cls, str) else int(cls)
-    if not 0 <= code < 3:
+    code = CLASS_NAMES.index(cls) if cls in CLASS_NAMES else cls
+    if not (isinstance(code, int | np.integer) and 0 <= code < 3):
         raise ValueError(f"driver class {cls!r} is invalid: must be 0, 1, 2 or one of {CLASS_NAMES}")
     return (params or DriverParams()).fuzzy_class(code)
 
