@@ -15,7 +15,6 @@ Model (our choices, documented for the README):
   of radius R (yaw rate v / R) the estimate stays exactly on the circle whatever the speed
   profile. The position moves along the arc: chord = s * sin(kappa s / 2) / (kappa s / 2) in the
   direction heading + kappa s / 2, with s the travelled arc length.
-- Below 0.1 m/s the curvature is computed with 0.1 m/s (a stopped vehicle does not turn).
 - Negative ``dt`` (a query before the message time) extrapolates backward with the same
   formulas (no clamping), which is only meaningful for short spans.
 """
@@ -28,8 +27,6 @@ import numpy as np
 
 
 _TINY = 1e-300
-_V_CURV = 0.1
-"""m/s: below this speed the curvature is yaw_rate / 0.1 (then bounded by max_curvature)"""
 
 
 class MotionState(NamedTuple):
@@ -92,6 +89,7 @@ def extrapolate(
         v_lin = accel * dt
         v_lin += speed
         stopped = v_lin <= 0.0
+        stopped &= accel <= 0.0
         v_end = np.maximum(v_lin, 0.0)
         # arc length: trapezoid while moving, v^2 / (2 |a|) once stopped (there a < 0 or v = 0)
         s_move = speed + v_end
@@ -100,7 +98,7 @@ def extrapolate(
         s_stop /= np.maximum(-2.0 * accel, _TINY)
         s = np.where(stopped, s_stop, s_move)
         a_out = np.where(stopped, 0.0, accel)
-    kappa = yaw_rate / np.maximum(speed, _V_CURV)
+    kappa = np.divide(yaw_rate, speed, out=np.zeros(speed.shape), where=speed > 0.0)
     np.minimum(kappa, max_curvature, out=kappa)
     np.maximum(kappa, -max_curvature, out=kappa)
     half = kappa * s
