@@ -63,9 +63,9 @@ from cosim.network.params import RadioParams
 WAKE_DELAY = 1e-9
 """s: batches run this long after their start time, so ``env.run(until=start)`` excludes them."""
 
-DENSE_MAX_N = 96
+DENSE_MAX_N = 16
 """Fleets up to this size build the neighbour list from a dense distance matrix, larger ones with
-a k-d tree (``benchmarks/bench_radio.py`` measures the crossover)."""
+a k-d tree (``benchmarks/bench_radio.py``: the k-d tree wins from 50 vehicles on)."""
 
 _FIELDS = ("x", "y", "speed", "accel", "heading", "yaw_rate")
 
@@ -186,7 +186,8 @@ class Radio:
         self.skin = float(skin)
         self._pa = np.zeros(0, dtype=np.intp)
         self._pb = np.zeros(0, dtype=np.intp)
-        self._flat2 = np.zeros((2, 0), dtype=np.intp)
+        self._flat_ab = np.zeros(0, dtype=np.intp)
+        self._flat_ba = np.zeros(0, dtype=np.intp)
         self._xb = np.zeros(n)
         self._yb = np.zeros(n)
         self._active_b = np.zeros(n, dtype=bool)
@@ -394,8 +395,8 @@ class Radio:
         pb = rows[pairs[:, 1]].astype(np.intp)
         self._pa, self._pb = pa, pb
         # flat index into last_rx[host, sender]: row 0 = a -> b (host b), row 1 = b -> a
-        self._flat2 = np.stack((pb * self.n + pa, pa * self.n + pb))
-        self._src2 = np.stack((pa, pb))
+        self._flat_ab = pb * self.n + pa
+        self._flat_ba = pa * self.n + pb
         np.copyto(self._xb, x)
         np.copyto(self._yb, y)
         np.copyto(self._active_b, self.active)
@@ -468,7 +469,8 @@ class Radio:
         inr = np.flatnonzero(d2 <= p.comm_range * p.comm_range)
         if inr.size == 0:
             return
-        flat = self._flat2[:, inr].reshape(-1)  # directed links: [a -> b ..., b -> a ...]
+        # directed links: [a -> b ..., b -> a ...]
+        flat = np.concatenate((self._flat_ab.take(inr), self._flat_ba.take(inr)))
         k = flat.size
         if p.loss_model == "constant":
             ok = ~self._lost(k)
@@ -476,12 +478,14 @@ class Radio:
             d2l = d2.take(inr)
             ok = self.rng.random(k) < np.tile(delivery_probability(d2l, p), 2)
         if self.sub != 1:
-            ok &= snd_mask.take(self._src2[:, inr].reshape(-1))
-            attempted = snd_mask.take(self._src2[:, inr].reshape(-1))
+            attempted = snd_mask.take(np.concatenate((pa.take(inr), pb.take(inr))))
+            ok &= attempted
         else:
             attempted = None
         old = self._last_rx_flat.take(flat)
-        self._last_rx_flat[flat] = np.where(ok, g, old)
+        new = old.copy()
+        np.copyto(new, g, where=ok)
+        self._last_rx_flat[flat] = new
         st = self.stats
         st.attempted += k if attempted is None else int(np.count_nonzero(attempted))
         st.delivered += int(np.count_nonzero(ok))
