@@ -25,7 +25,6 @@ from typing import NamedTuple
 
 import numpy as np
 
-
 _TINY = 1e-300
 
 

@@ -430,10 +430,7 @@ class Radio:
             return
         p = self.params
         g = j // self.sub
-        if self.sub == 1:
-            snd_mask = self.active
-        else:
-            snd_mask = self.active & (self.sub_index == j % self.sub)
+        snd_mask = self.active if self.sub == 1 else self.active & (self.sub_index == j % self.sub)
         n_snd = int(np.count_nonzero(snd_mask))
         if n_snd == 0:
             return

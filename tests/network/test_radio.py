@@ -180,7 +180,8 @@ def test_stale_tracks_dropped_and_age(ring_truth):
             assert np.isnan(est.x[0]) == (not est.valid[0])
     assert not est.valid.any()
     hosts_map, _ = radio.local_map(1, 2.0)
-    assert 0 not in hosts_map and set(hosts_map) == {2, 3, 4}
+    assert 0 not in hosts_map
+    assert set(hosts_map) == {2, 3, 4}
 
 
 def test_reset_rows_forgets_both_directions(ring_truth):
@@ -200,7 +201,8 @@ def test_nakagami_delivery_falls_with_distance(ring_truth):
     ratio = [r for r in m["delivery_by_distance"]["ratio"] if r is not None]
     att = m["delivery_by_distance"]["attempted"]
     assert len(ratio) >= 5
-    assert ratio[0] > 0.85 and ratio[-1] < 0.6
+    assert ratio[0] > 0.85
+    assert ratio[-1] < 0.6
     assert all(a >= b - 0.02 for a, b in zip(ratio, ratio[1:]))
     # bin 150-200 m: expected (1 - PER) * P_nak averaged over the bin, loose check
     from cosim.network import nakagami_reception
