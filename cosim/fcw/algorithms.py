@@ -164,13 +164,20 @@ def camp(R, vF, aF, vL, aL, params: CampParams) -> np.ndarray:
 # NHTSA
 
 
-def _gap_at(t, R, vF, aF, vL, aL, td, A):
-    """Predicted gap R + s_L(t) - s_F(t) under the NHTSA assumptions, (n, k) for t (n, k)."""
-    sL, _ = travel(vL[:, None], aL[:, None], t)
-    t1 = np.minimum(t, td[:, None])
-    s1, v1 = travel(vF[:, None], aF[:, None], t1)
-    s2, _ = travel(v1, -A[:, None], np.maximum(t - td[:, None], 0.0))
-    return R[:, None] + sL - (s1 + s2)
+def _gap_at(t, R, vF, aF, vL, aL, td, A, tsF1, tsL, vF1):
+    """Predicted gap R + s_L(t) - s_F(t) under the NHTSA assumptions, (k, n) for t (k, n).
+
+    tsF1, tsL: stopping times of host (own acceleration) and lead (inf if they never stop);
+    vF1: host speed at t_d. Constant-acceleration distances with stop clamps. The candidate
+    axis comes first so that every operation broadcasts along the long vehicle axis.
+    """
+    te = np.minimum(t, tsL)
+    sL = te * (vL + (0.5 * aL) * te)
+    te = np.minimum(np.minimum(t, td), tsF1)
+    s1 = te * (vF + (0.5 * aF) * te)
+    te = np.minimum(np.maximum(t - td, 0.0), vF1 / A)
+    s2 = te * (vF1 - (0.5 * A) * te)
+    return (R + sL) - (s1 + s2)
 
 
 def nhtsa_miss_distance(R, vF, aF, vL, aL, params: NhtsaParams, decel=None) -> np.ndarray:
@@ -207,10 +214,11 @@ def nhtsa_miss_distance(R, vF, aF, vL, aL, params: NhtsaParams, decel=None) -> n
         t2 = td + s2
         ok2 = (s2 > 0.0) & (t2 < host_stop) & (t2 < tsL)
         t2 = np.where(ok2, t2, inf)
-    cand = np.stack([np.zeros_like(R), td, t1, t2, host_stop], axis=1)
+    # candidates, (k, n): t = 0 gives R itself; t_d, the two crossings, the host's stop
+    cand = np.stack([td, t1, t2, host_stop])
     finite = np.isfinite(cand)
-    gaps = _gap_at(np.where(finite, cand, 0.0), R, vF, aF, vL, aL, td, A)
-    miss = np.where(finite, gaps, inf).min(axis=1)
+    gaps = _gap_at(np.where(finite, cand, 0.0), R, vF, aF, vL, aL, td, A, tsF1, tsL, vF1)
+    miss = np.minimum(R, np.where(finite, gaps, inf).min(axis=0))
     return np.where(valid.reshape(-1), miss, np.nan).reshape(n)
 
 
