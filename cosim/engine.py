@@ -100,6 +100,48 @@ class Engine:
         self.t = 0.0
         self.steps_done = 0
         self.crash_rows: list[dict[str, Any]] = []
+        if scenario.mode == "dil":
+            self._init_dil()
+        self._init_observers()
+
+    def _init_observers(self) -> None:
+        """Radio, FCW and metrics: they observe both modes alike."""
+        from cosim import fcw, metrics
+        from cosim.network import Radio
+
+        sc = self.sc
+        n = self.pop.n
+        self.fcw_on = sc.fcw.algorithm != "none"
+        self.radio = None
+        if self.fcw_on:
+            self.radio = Radio(self.env, sc.radio, n, self.rng["radio"],
+                               length=float(sc.vehicle.length), width=float(sc.vehicle.width),
+                               step=sc.step_length)
+            self.fcw_eval = fcw.evaluator(sc.fcw)
+            self.episodes = fcw.AlertEpisodes(n, sc.fcw.holdoff)
+            self._fcw_every = max(1, int(round(sc.fcw.period / sc.step_length)))
+        self.warnings = metrics.WarningLog(sc.fcw.warning_rule)
+        self.thw_hist = metrics.HeadwayHistogram()
+        self.ttc_hist = metrics.TtcHistogram()
+        self._thw_every = max(1, int(round(sc.output.headway_every / sc.step_length)))
+        # time headway of every row over the last few seconds (collision attribution)
+        self._thw_lag = max(1, int(round(2.0 / sc.step_length)))
+        self._thw_ring = np.full((self._thw_lag, n), np.nan)
+        self._ttc_now = np.full(n, np.nan)
+
+    def _init_dil(self) -> None:
+        from cosim import dynamics
+        from cosim.driver.model import DriverModel
+
+        sc = self.sc
+        vp = sc.vehicle
+        self.a_max = dynamics.max_acceleration(vp)
+        self.b_max = dynamics.max_deceleration(vp)
+        self.driver = DriverModel(self.pop, sc.driver, sc.step_length, self.rng["driver"],
+                                  self.a_max, self.b_max)
+        self.dyn = dynamics.init_state(self.pop.n, sc.fleet.depart_speed, vp)
+        self._dyn_step = dynamics.step
+        self._dyn_init = dynamics.init_state
 
     # ------------------------------------------------------------------ set-up
     def driver_types(self) -> list[DriverType]:
@@ -116,16 +158,37 @@ class Engine:
 
     # ------------------------------------------------------------------ loop
     def _record_crashes(self, events) -> None:
+        """Crash rows with the context attribution needs (state of the step before contact)."""
         cls = self.pop.cls
+        st = self.bridge.state
+        v, a = self._own_motion()
+        dil = self.sc.mode == "dil"
+        rows = []
         for ev in events:
             c = ev.collision
+            i, j = c.collider, c.victim
+            lc_age = self.t - st.last_lane_change[j]
+            thw_before = self._thw_ring[(self.steps_done - 1) % self._thw_lag, i]
+            rows += [i, j]
             self.crash_rows.append({
+                "collider_distracted": bool(self.driver.distracted[i]) if dil else False,
+                "collider_emergency": bool(self.driver.emergency[i]) if dil else False,
+                "victim_accel": float(a[j]),
+                "victim_emergency": bool(self.driver.emergency[j]) if dil else False,
+                "victim_wrecked": bool(ev.pile_up),
+                "victim_lane_change_age": float(lc_age) if np.isfinite(lc_age) else np.nan,
+                "collider_thw": float(thw_before),
+                "collider_gap": float(st.gap[i]),
+                "collider_speed_cosim": float(v[i]),
                 "time": c.time, "collider": c.collider, "victim": c.victim,
                 "collider_class": CLASSES[cls[c.collider]], "victim_class": CLASSES[cls[c.victim]],
                 "collider_speed": c.collider_speed, "victim_speed": c.victim_speed,
                 "lane": c.lane, "pos": c.pos, "type": c.type, "pile_up": ev.pile_up,
                 "block_until": ev.block_until,
             })
+        self._collided_now = np.asarray(rows, np.int64)
+        if self.fcw_on:
+            self.episodes.reset(np.asarray(rows))
 
     def run(self) -> Results:
         sc = self.sc
@@ -177,17 +240,115 @@ class Engine:
             collisions = bridge.step()
             self.t = bridge.t
             self.steps_done += 1
+            self._collided_now = np.zeros(0, np.int64)
             if self.steps_done > 1:  # the first step only inserts the fleet
-                self._record_crashes(self.aftermath.on_collisions(collisions, self.t))
-            self.aftermath.update(self.t)
+                events = self.aftermath.on_collisions(collisions, self.t)
+                if events:
+                    self._record_crashes(events)
+            _, back = self.aftermath.update(self.t)
+            if back.size:
+                self._reset_rows(back)
             env = self.env
             while env.peek() <= self.t:  # SimPy events due by now (radio, distraction, ...)
                 env.step()
             if every == 1 or k % every == 0:
                 bridge.pull(read_accel=every > 1)
+            if self.sc.mode == "dil":
+                self._drive()
+            if every == 1 or k % every == 0:
+                self._observe(k)
             if bar is not None and int(self.t) > last_bar:
                 bar.update(int(self.t) - last_bar)
                 last_bar = int(self.t)
+
+    def _own_motion(self) -> tuple[np.ndarray, np.ndarray]:
+        """(speed, acceleration) of every row: cosim's dynamics in dil, SUMO's in cfm."""
+        if self.sc.mode == "dil":
+            return self.dyn.speed, self.dyn.accel
+        return self.bridge.state.speed, self.bridge.state.accel
+
+    def _observe(self, k: int) -> None:
+        """Radio truth, FCW, warnings and the streaming statistics of this step."""
+        from cosim.metrics import time_headway, ttc
+
+        st = self.bridge.state
+        v, a = self._own_motion()
+        on = st.active & ~st.wrecked
+        thw = time_headway(st.gap, v)
+        ttc_true = ttc(st.gap, v, st.leader_speed)
+        thw[~on] = np.nan
+        ttc_true[~on] = np.nan
+        self._ttc_now = ttc_true
+        self._thw_ring[k % self._thw_lag] = thw
+        if k % self._thw_every == 0:
+            m = on & np.isfinite(thw)
+            self.thw_hist.add(thw[m], self.pop.cls[m])
+            m = on & np.isfinite(ttc_true)
+            self.ttc_hist.add(ttc_true[m], self.pop.cls[m])
+        self.warnings.update(self.t, ttc_true, self._collided_now)
+        if not self.fcw_on:
+            return
+        from cosim.dynamics import yaw_rate
+
+        self.radio.set_truth(self.t, st.x, st.y, v, a, st.heading, yaw_rate(v, st.curvature),
+                             on)
+        if k % self._fcw_every:
+            return
+        hosts = np.flatnonzero(on & (st.leader >= 0))
+        if hosts.size == 0:
+            self.episodes.update(self.t, np.zeros(self.pop.n, bool))
+            return
+        targets = st.leader[hosts]
+        est = self.radio.estimate(hosts, targets, self.t)
+        # range: host front bumper to the target's estimated rear bumper (straight line; on
+        # the 318 m ring the chord is within 0.1 % of the arc at 100 m)
+        rx = est.x - est.length * np.cos(est.heading)
+        ry = est.y - est.length * np.sin(est.heading)
+        rng_ = np.hypot(rx - st.x[hosts], ry - st.y[hosts])
+        with np.errstate(invalid="ignore"):
+            alert_h = self.fcw_eval(rng_, v[hosts], a[hosts], est.speed, est.accel)
+        alert_h &= est.valid
+        alert = np.zeros(self.pop.n, bool)
+        alert[hosts] = alert_h
+        new = self.episodes.update(self.t, alert)
+        self.radio.record_tracking_error(self.t, hosts, targets, st.x[targets], st.y[targets],
+                                         v[targets], est=est)
+        rows = np.flatnonzero(new)
+        if rows.size == 0:
+            return
+        pos = np.searchsorted(hosts, rows)
+        ttc_v = ttc(rng_[pos], v[rows], est.speed[pos])
+        thw_v = time_headway(rng_[pos], v[rows])
+        self.warnings.add(self.t, rows, self.sc.fcw.algorithm, self.pop.cls[rows], ttc_v, thw_v,
+                          ttc_true[rows], thw[rows])
+        if self.sc.mode == "dil":
+            self.driver.alert(rows, self.t)
+
+    def _drive(self) -> None:
+        """Driver in the loop: perception -> driver -> dynamics -> commanded speed."""
+        st = self.bridge.state
+        dyn = self.dyn
+        pedal = self.driver.step(self.t, dyn.speed, dyn.accel, st.gap, st.leader_speed,
+                                 st.leader >= 0)
+        self._dyn_step(dyn, pedal, self.sc.step_length, self.sc.vehicle, out=dyn)
+        held = st.wrecked | ~st.active
+        if held.any():
+            dyn.speed[held] = 0.0
+            dyn.accel[held] = 0.0
+        self.bridge.push(dyn.speed)
+
+    def _reset_rows(self, rows: np.ndarray) -> None:
+        """Fresh driver, vehicle, radio and FCW state for drivers re-inserted after a crash."""
+        if self.fcw_on:
+            self.radio.reset_rows(rows)
+            self.episodes.reset(rows)
+        if self.sc.mode != "dil":
+            return
+        speed = self.bridge.state.speed[rows]
+        fresh = self._dyn_init(rows.size, speed, self.sc.vehicle)
+        for name in ("speed", "accel", "gear", "rpm"):
+            getattr(self.dyn, name)[rows] = getattr(fresh, name)
+        self.driver.reset_rows(rows, speed)
 
     @property
     def needs_state_every_step(self) -> bool:
@@ -196,15 +357,24 @@ class Engine:
     # ------------------------------------------------------------------ outputs
     def _results(self, wall: float, error: BaseException | None) -> Results:
         sc = self.sc
-        collisions = pd.DataFrame(self.crash_rows, columns=COLLISION_COLUMNS)
+        from cosim.metrics import attribute_collisions, summary_tables
+
+        raw = pd.DataFrame(self.crash_rows)
+        if raw.empty:
+            raw = pd.DataFrame(columns=COLLISION_COLUMNS)
+        collisions = attribute_collisions(raw, sc.attribution)
+        self.warnings.close(self.t)
+        warnings = self.warnings.frame()
         vehicles = self.pop.frame()
         vehicles.insert(1, "sumo_id", [f"d{i}" for i in range(self.pop.n)])
         vehicles["distance"] = self.bridge.state.odometer
-        vehicles["crashes"] = np.bincount(
-            np.concatenate([collisions["collider"].to_numpy(int), collisions["victim"].to_numpy(int)]),
-            minlength=self.pop.n)[: self.pop.n] if len(collisions) else 0
-        sim_time = self.steps_done * sc.step_length
+        hits = np.concatenate([collisions["collider"].to_numpy(np.int64),
+                               collisions["victim"].to_numpy(np.int64)]) if len(collisions) else []
+        vehicles["crashes"] = np.bincount(np.asarray(hits, np.int64), minlength=self.pop.n)
         counts = np.bincount(self.pop.cls, minlength=3)
+        table, text = summary_tables(collisions, warnings, counts,
+                                     title=f"{sc.name}: mode {sc.mode}, fcw {sc.fcw.algorithm}")
+        sim_time = self.steps_done * sc.step_length
         summary = {
             "mode": sc.mode,
             "vehicles": int(self.pop.n),
@@ -212,7 +382,12 @@ class Engine:
             "wall_time_s": round(wall, 3),
             "real_time_factor": round(sim_time / wall, 1) if wall > 0 else None,
             "collisions": int(len(collisions)),
-            "collisions_by_class": {c: int((collisions["collider_class"] == c).sum()) for c in CLASSES},
+            "collisions_by_class": {c: int((collisions["at_fault_class"] == c).sum())
+                                    for c in CLASSES},
+            "collisions_by_cause": {str(k): int(v) for k, v in
+                                    collisions["cause"].value_counts().items()},
+            "warnings": int(len(warnings)),
+            "warnings_positive": int(warnings["positive"].sum()) if len(warnings) else 0,
             "class_counts": {c: int(k) for c, k in zip(CLASSES, counts)},
             "class_shares": {c: round(float(k) / self.pop.n, 4) for c, k in zip(CLASSES, counts)},
             "active_at_end": int(self.bridge.state.active.sum()),
@@ -222,10 +397,17 @@ class Engine:
             "mean_speed_at_end": float(np.nanmean(self.bridge.state.speed[self.bridge.state.active]))
             if self.bridge.state.active.any() else math.nan,
             "distance_total_km": round(float(self.bridge.state.odometer.sum()) / 1000, 3),
+            "table": text,
+            "table_records": json.loads(table.reset_index().to_json(orient="records")),
+            "headway_histogram": self.thw_hist.to_dict(),
+            "ttc_histogram": self.ttc_hist.to_dict(),
         }
+        if self.radio is not None:
+            summary["radio"] = self.radio.metrics()
         meta = self._metadata(wall, complete=error is None,
                               status="complete" if error is None else f"failed: {error!r}")
-        res = Results(sc, collisions, vehicles, summary, meta, out_dir=self.out_dir)
+        res = Results(sc, collisions, vehicles, summary, meta, warnings=warnings,
+                      out_dir=self.out_dir)
         if self.out_dir is not None:
             self._write(res)
         return res
@@ -256,8 +438,7 @@ class Engine:
         assert out is not None
         _write_atomic(out / "collisions.parquet", lambda p: res.collisions.to_parquet(p, index=False))
         _write_atomic(out / "vehicles.parquet", lambda p: res.vehicles.to_parquet(p, index=False))
-        if len(res.warnings.columns):
-            _write_atomic(out / "warnings.parquet", lambda p: res.warnings.to_parquet(p, index=False))
+        _write_atomic(out / "warnings.parquet", lambda p: res.warnings.to_parquet(p, index=False))
         _write_atomic(out / "summary.json",
                       lambda p: p.write_text(json.dumps(res.summary, indent=2) + "\n"))
         # metadata last: "complete": true only once everything else is on disk

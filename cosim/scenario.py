@@ -35,6 +35,7 @@ from cosim.driver.params import DriverParams
 from cosim.driver.population import PopulationParams
 from cosim.dynamics.params import VehicleParams
 from cosim.fcw.params import FcwParams
+from cosim.metrics.collisions import AttributionParams
 from cosim.network.params import RadioParams
 
 REPO_ROOT = Path(__file__).resolve().parent.parent
@@ -128,6 +129,7 @@ class Scenario:
     radio: RadioParams = field(default_factory=RadioParams)
     fcw: FcwParams = field(default_factory=FcwParams)
     collisions: CollisionParams = field(default_factory=CollisionParams)
+    attribution: AttributionParams = field(default_factory=AttributionParams)
     output: OutputParams = field(default_factory=OutputParams)
     population_file: str = ""
     """a TOML file whose [population] table (e.g. from `cosim ngsim analyze`) replaces the
