@@ -148,6 +148,7 @@ def _curve(fp: FuzzyClassParams, resolution: int) -> tuple[np.ndarray, np.ndarra
     area = (h * 0.5 * (y1 + y2)).sum(axis=1)
     moment = (h * (x[:-1] * 0.5 * (y1 + y2) + h * (y1 + 2.0 * y2) / 6.0)).sum(axis=1)
     u = moment / np.fmax(area, np.finfo(float).eps)
+    u = 0.5 * (u - u[::-1])  # exactly odd (the system is symmetric): u(0) = 0, no pedal drift
     x.setflags(write=False)
     u.setflags(write=False)
     return x, u

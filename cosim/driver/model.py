@@ -16,20 +16,28 @@ simulation step. Per step, for all vehicles at once:
    perception (module :mod:`cosim.driver.delay`).
 4. **Driving state** from the delayed view: free flow (0) when no leader is perceived, following
    (1) otherwise, emergency (2) after an FCW alert (below). IDM (:mod:`cosim.driver.idm`) gives
-   a_ref, clipped below at -b_max.
+   a_ref, clipped below at -b_max. ``delay_own_speed = False`` feeds IDM the current own speed
+   instead (much more stable following; off by default to keep the whole scene 1.4 s old).
+   **Standstill hold** (``standstill_hold``, ours): a stopped car (current speed <= stop_speed)
+   whose delayed view shows a stopped leader keeps a_ref <= 0. Without it, IDM's "creep up to
+   s0" combined with the 1.4 s delay makes a driver stopped behind a standing car pull away,
+   notice its own motion 1.4 s late and bump into it (seen with cosim.dynamics: stop at 10 m,
+   contact after three creep cycles). With it the driver waits, and pulls away 1.4 s after
+   the leader does (a start-up delay, as in real queues).
 5. **Fuzzy-PD pedal rate** on the normalised error e = clip((a_ref - a_filt) / a_max, -1, 1)
    (divided by b_max instead when negative):
 
        dp/dt = pedal_rate_max * fuzzy_class(e) + kp * e + kd * de/dt
 
    integrated with explicit Euler (the kd term as kd * (e - e_prev)), p clipped to [-1, 1]:
-   the clip is the anti-windup. Defaults pedal_rate_max 1.5 /s, kp 0.3 /s, kd 0.4 (ours). Tuned
-   on a point-mass car (a = pedal * a_max or * b_max, first-order lag 0.1-0.3 s, drag) behind a
-   constant-speed leader: without perception delay every class settles without a limit cycle;
-   with the 1.4 s delay, followers with tau >= 1.6 s settle at the IDM equilibrium gap, shorter
-   headways keep a delay-induced speed oscillation (tau 1.2 s: +-2.5 m/s). A slower controller
-   (lower gains) adds lag to the 1.4 s delay and destabilises more drivers; faster (2 /s) makes
-   the aggressive curve ring with slow actuators (lag 0.6 s).
+   the clip is the anti-windup. Defaults pedal_rate_max 2 /s, kp 0.3 /s, kd 0.4 (ours). Tuned
+   in closed loop with cosim.dynamics' default car (and a point-mass car with a 0.2 s lag)
+   behind a constant-speed leader at 15 m/s: without perception delay every class settles at
+   the IDM equilibrium gap with no limit cycle; with the 1.4 s delay, followers with
+   tau >= 1.6 s settle, shorter headways keep a delay-induced speed oscillation (tau 1.2 s:
+   about +-1.6 m/s). A slower controller (1 /s, kd 0.15) adds lag to the 1.4 s delay and leaves
+   oscillations up to tau 3 s; a faster one gains little and makes the aggressive curve ring
+   with slow actuators (point mass with a 0.6 s lag, no perception delay).
 6. **Pedal switch**: when the integrated pedal would change sign (throttle -> brake or back),
    the foot is in transit for ``pedal_switch_time`` (0.2 s = 2 steps): the output is 0 and the
    integrator holds 0; it resumes from 0 on the new pedal. A pedal at exactly 0 keeps the foot
@@ -284,9 +292,12 @@ class DriverModel:
         self.perceived_speed = d_v
         # 4. reference acceleration on the delayed view
         a_ref = idm_acceleration(
-            d_v, d_gap, d_vl, self.v0, self.tau, self.s0, self.alpha, self.beta, self.delta,
-            b_floor=self.b_max,
+            d_v if p.delay_own_speed else speed, d_gap, d_vl, self.v0, self.tau, self.s0,
+            self.alpha, self.beta, self.delta, b_floor=self.b_max,
         )
+        if p.standstill_hold:
+            hold = (speed <= p.stop_speed) & (d_vl <= p.stop_speed) & (d_gap < np.inf)
+            np.minimum(a_ref, 0.0, out=a_ref, where=hold)
         self.a_ref = a_ref
         # 5. fuzzy-PD pedal rate
         a_f = self._filter.step(accel)

@@ -80,11 +80,17 @@ class DriverParams:
     """s, mean eyes-off-road episode (ours; glances > 2 s raise crash risk, Klauer et al. 2006)"""
     distraction_min_duration: float = 1.0
     """s, shortest episode: episodes are min + exponential (ours, see distraction module)"""
+    delay_own_speed: bool = True
+    """IDM uses the own speed perceived reaction_time ago (True) or the current one (False).
+    True: the whole scene is 1.4 s old; drivers with tau < ~1.6 s then oscillate behind a
+    steady leader. False: stable following down to tau 1.2 s (ours, see cosim.driver.model)"""
+    standstill_hold: bool = True
+    """a stopped driver does not pull away while the perceived leader is stopped (ours)"""
     alert_ends_distraction: bool = True
     """an FCW alert brings the eyes back to the road at once (ours)"""
-    pedal_rate_max: float = 1.5
-    """1/s, pedal rate per unit fuzzy output: full travel 0 -> 1 in 0.75 s at the curve's
-    peak 0.89 (ours; emergency braking bypasses it: pedal -1 at once)"""
+    pedal_rate_max: float = 2.0
+    """1/s, pedal rate per unit fuzzy output: full travel 0 -> 1 in 0.56 s at the curve's
+    peak 0.89 (ours, tuned with cosim.dynamics; emergency braking bypasses it: pedal -1 at once)"""
     kp: float = 0.3
     """1/s, proportional gain of the PD term: pedal rate per unit normalised error (ours)"""
     kd: float = 0.4

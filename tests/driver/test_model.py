@@ -284,7 +284,6 @@ def test_params_validation_and_toml_round_trip():
 
 
 def test_time_not_multiple_of_dt_warns_and_rounds(helpers):
-    from cosim.driver.population import Population  # noqa: F401
 
     with warnings.catch_warnings(record=True) as w:
         warnings.simplefilter("always")
@@ -294,3 +293,26 @@ def test_time_not_multiple_of_dt_warns_and_rounds(helpers):
     assert any("reaction_time" in str(x.message) for x in w)
     with pytest.raises(ValueError, match="dt"):
         DriverModel(helpers.population([1]), DriverParams(), 0.0, np.random.default_rng(0), 3, 8)
+
+
+def test_standstill_hold_and_start_up_delay(helpers):
+    # stopped 10 m behind a stopped car; the leader pulls away (1 m/s) at 5.0 s
+    m = helpers.model()
+    r = drive(m, 100, speed=0.0, gap=10.0, vl=lambda k: 0.0 if k < 50 else 1.0)
+    p = r["pedal"][:, 0]
+    assert np.all(r["a_ref"][:64, 0] <= 0.0)
+    assert np.all(p[:64] <= 0.0)
+    assert r["a_ref"][64, 0] > 0.0  # seen 1.4 s later
+    m = helpers.model(params=DriverParams(distracted_fraction=0.0, standstill_hold=False))
+    r = drive(m, 30, speed=0.0, gap=10.0, vl=0.0)
+    assert np.all(r["a_ref"][:, 0] > 0.0)  # plain IDM creeps up towards s0
+
+
+def test_delay_own_speed_switch(helpers):
+    # own speed drops from 15 to 5 m/s at 5.0 s on a free road
+    for delayed, first in ((True, 64), (False, 50)):
+        m = helpers.model(params=DriverParams(distracted_fraction=0.0, delay_own_speed=delayed))
+        r = drive(m, 80, speed=lambda k: 15.0 if k < 50 else 5.0, gap=np.inf, vl=0.0,
+                  present=False)
+        a = r["a_ref"][:, 0]
+        assert np.flatnonzero(a != a[0])[0] == first
