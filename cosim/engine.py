@@ -54,6 +54,7 @@ class Results:
     summary: dict[str, Any]
     metadata: dict[str, Any]
     warnings: pd.DataFrame = field(default_factory=pd.DataFrame)
+    traces: pd.DataFrame = field(default_factory=pd.DataFrame)
     out_dir: Path | None = None
 
     @property
@@ -77,8 +78,17 @@ class Engine:
     """Runs one scenario. ``Engine(scenario).run()`` -> :class:`Results`."""
 
     def __init__(self, scenario: Scenario, out_dir: str | Path | None = None,
-                 progress: bool | None = None):
+                 progress: bool | None = None,
+                 placement: list[tuple[str, float, float]] | None = None,
+                 trace_rows: list[int] | None = None):
+        """``placement``: (lane id, front-bumper lane position m, speed m/s) per row instead of
+        the even spread; ``trace_rows``: rows whose speed, acceleration, pedal, driving state
+        and gap are recorded every step (``Results.traces``)."""
         validate_network(scenario)
+        self.placement = placement
+        self.trace_rows = np.asarray(trace_rows if trace_rows is not None else [], np.int64)
+        self._traces: list[np.ndarray] = []
+        self.scripts: dict[int, Any] = {}
         self.sc = scenario
         self.out_dir = Path(out_dir) if out_dir is not None else None
         self.progress = scenario.output.progress if progress is None else progress
@@ -209,7 +219,10 @@ class Engine:
             with tempfile.TemporaryDirectory(prefix="cosim-") as tmp:
                 self.bridge.start(self.driver_types(), tmp)
                 try:
-                    self.bridge.insert_fleet_evenly(sc.fleet.depart_speed)
+                    if self.placement is None:
+                        self.bridge.insert_fleet_evenly(sc.fleet.depart_speed)
+                    else:
+                        self._place(self.placement)
                     self._loop(n_steps, bar)
                 finally:
                     try:
@@ -255,11 +268,70 @@ class Engine:
                 bridge.pull(read_accel=every > 1)
             if self.sc.mode == "dil":
                 self._drive()
+            elif self.scripts:
+                self._apply_scripts()
             if every == 1 or k % every == 0:
                 self._observe(k)
+            if self.trace_rows.size:
+                self._trace()
             if bar is not None and int(self.t) > last_bar:
                 bar.update(int(self.t) - last_bar)
                 last_bar = int(self.t)
+
+    def _place(self, placement: list[tuple[str, float, float]]) -> None:
+        if len(placement) != self.pop.n:
+            raise ValueError(f"placement has {len(placement)} rows, the fleet {self.pop.n}")
+        for row, (lane_id, pos, speed) in enumerate(placement):
+            if lane_id not in self.bridge.lane_index:
+                raise ValueError(f"placement[{row}]: no lane {lane_id!r} in {self.sc.net_file.name}")
+            self.bridge.insert(row, self.bridge.lane_index[lane_id], float(pos), float(speed))
+            if self.sc.mode == "dil":
+                self._reset_rows(np.array([row]), np.array([float(speed)]))
+
+    def script(self, row: int, speed_of_t) -> None:
+        """Drive ``row`` by a script: its speed (m/s) is ``speed_of_t(t)`` instead of its driver's
+        (dil) or SUMO's IDM (cfm). For scripted test scenarios (a leader that brakes hard)."""
+        self.scripts[int(row)] = speed_of_t
+        self.bridge.override_rows.add(int(row))
+
+    def _apply_scripts(self) -> None:
+        if not self.scripts:
+            return
+        st = self.bridge.state
+        dt = self.sc.step_length
+        for row, fn in self.scripts.items():
+            if not st.active[row] or st.wrecked[row]:
+                continue
+            v_new = max(0.0, float(fn(self.t + dt)))
+            if self.sc.mode == "dil":
+                self.dyn.accel[row] = (v_new - self.dyn.speed[row]) / dt
+                self.dyn.speed[row] = v_new
+            else:
+                self.bridge.command(row, v_new)
+
+    def _trace(self) -> None:
+        r = self.trace_rows
+        st = self.bridge.state
+        v, a = self._own_motion()
+        if self.sc.mode == "dil":
+            pedal = self.driver.pedal[r]
+            state = self.driver.state[r].astype(float)
+            a_ref = self.driver.a_ref[r]
+        else:
+            pedal = state = a_ref = np.full(r.size, np.nan)
+        self._traces.append(np.column_stack([
+            np.full(r.size, self.t), r, v[r], a[r], pedal, state, a_ref, st.gap[r],
+            st.leader_speed[r], st.pos[r], st.lane[r]]))
+
+    def traces(self) -> pd.DataFrame:
+        cols = ["time", "row", "speed", "accel", "pedal", "state", "a_ref", "gap",
+                "leader_speed", "pos", "lane"]
+        if not self._traces:
+            return pd.DataFrame(columns=cols)
+        df = pd.DataFrame(np.vstack(self._traces), columns=cols)
+        df["row"] = df["row"].astype(int)
+        df["mode"] = self.sc.mode
+        return df
 
     def _own_motion(self) -> tuple[np.ndarray, np.ndarray]:
         """(speed, acceleration) of every row: cosim's dynamics in dil, SUMO's in cfm."""
@@ -311,6 +383,9 @@ class Engine:
         alert = np.zeros(self.pop.n, bool)
         alert[hosts] = alert_h
         new = self.episodes.update(self.t, alert)
+        if self.sc.mode == "dil" and alert.any():
+            # every alert (not only a new warning episode) calls the driver's emergency state
+            self.driver.alert(np.flatnonzero(alert), self.t)
         self.radio.record_tracking_error(self.t, hosts, targets, st.x[targets], st.y[targets],
                                          v[targets], est=est)
         rows = np.flatnonzero(new)
@@ -321,8 +396,6 @@ class Engine:
         thw_v = time_headway(rng_[pos], v[rows])
         self.warnings.add(self.t, rows, self.sc.fcw.algorithm, self.pop.cls[rows], ttc_v, thw_v,
                           ttc_true[rows], thw[rows])
-        if self.sc.mode == "dil":
-            self.driver.alert(rows, self.t)
 
     def _drive(self) -> None:
         """Driver in the loop: perception -> driver -> dynamics -> commanded speed."""
@@ -331,20 +404,22 @@ class Engine:
         pedal = self.driver.step(self.t, dyn.speed, dyn.accel, st.gap, st.leader_speed,
                                  st.leader >= 0)
         self._dyn_step(dyn, pedal, self.sc.step_length, self.sc.vehicle, out=dyn)
+        self._apply_scripts()
         held = st.wrecked | ~st.active
         if held.any():
             dyn.speed[held] = 0.0
             dyn.accel[held] = 0.0
         self.bridge.push(dyn.speed)
 
-    def _reset_rows(self, rows: np.ndarray) -> None:
+    def _reset_rows(self, rows: np.ndarray, speed: np.ndarray | None = None) -> None:
         """Fresh driver, vehicle, radio and FCW state for drivers re-inserted after a crash."""
-        if self.fcw_on:
+        if getattr(self, "fcw_on", False):
             self.radio.reset_rows(rows)
             self.episodes.reset(rows)
         if self.sc.mode != "dil":
             return
-        speed = self.bridge.state.speed[rows]
+        if speed is None:
+            speed = self.bridge.state.speed[rows]
         fresh = self._dyn_init(rows.size, speed, self.sc.vehicle)
         for name in ("speed", "accel", "gear", "rpm"):
             getattr(self.dyn, name)[rows] = getattr(fresh, name)
@@ -407,7 +482,7 @@ class Engine:
         meta = self._metadata(wall, complete=error is None,
                               status="complete" if error is None else f"failed: {error!r}")
         res = Results(sc, collisions, vehicles, summary, meta, warnings=warnings,
-                      out_dir=self.out_dir)
+                      traces=self.traces(), out_dir=self.out_dir)
         if self.out_dir is not None:
             self._write(res)
         return res
@@ -439,6 +514,8 @@ class Engine:
         _write_atomic(out / "collisions.parquet", lambda p: res.collisions.to_parquet(p, index=False))
         _write_atomic(out / "vehicles.parquet", lambda p: res.vehicles.to_parquet(p, index=False))
         _write_atomic(out / "warnings.parquet", lambda p: res.warnings.to_parquet(p, index=False))
+        if len(res.traces):
+            _write_atomic(out / "traces.parquet", lambda p: res.traces.to_parquet(p, index=False))
         _write_atomic(out / "summary.json",
                       lambda p: p.write_text(json.dumps(res.summary, indent=2) + "\n"))
         # metadata last: "complete": true only once everything else is on disk

@@ -157,6 +157,7 @@ class SumoBridge:
         self._lane_ids = list(self.lanes.ids)
         edge_code = {e: i for i, e in enumerate(dict.fromkeys(self.lanes.edge))}
         self._lane_edge = np.array([edge_code[e] for e in self.lanes.edge])
+        self.override_rows: set[int] = set()  # rows scripted in cfm mode (speed mode 32)
         self.departed_rows: list[int] = []  # rows whose vehicle reached the end of its route
         self._odo_base = np.zeros(n)  # m driven by the driver's earlier (removed) vehicles
         self._min_gap = np.full(n, MIN_GAP)
@@ -235,7 +236,7 @@ class SumoBridge:
         self.v.add(vid, rid, typeID=f"drv{row}" if self.types else "DEFAULT_VEHTYPE",
                    departLane=str(int(self.lanes.index_in_edge[lane])), departPos=f"{pos:.3f}",
                    departSpeed=f"{speed:.3f}")
-        if self.override:
+        if self.override or row in self.override_rows:
             self.v.setSpeedMode(vid, SPEED_MODE_OVERRIDE)
         self.v.setLaneChangeMode(vid, LANE_CHANGE_ON if self.lane_change else LANE_CHANGE_STRATEGIC_ONLY)
         self.ids[row] = vid
@@ -408,6 +409,14 @@ class SumoBridge:
         for r, v in zip(act.tolist(), speed[act].tolist()):
             set_speed(ids[r], v)
         st.speed[act] = speed[act]
+
+    def command(self, row: int, speed: float) -> None:
+        """Command one vehicle's speed (a scripted vehicle in cfm mode)."""
+        vid = self.ids[row]
+        if vid is None:
+            return
+        self.v.setSpeedMode(vid, SPEED_MODE_OVERRIDE)
+        self.v.setSpeed(vid, speed)
 
     def hold(self, rows: np.ndarray) -> None:
         """Stop vehicles on the spot and keep them there (crashed vehicles block the lane)."""
