@@ -193,7 +193,8 @@ class ArrayFuzzy:
 
     def __call__(self, e: np.ndarray, out: np.ndarray | None = None) -> np.ndarray:
         """Normalised pedal rate, (n,), for the normalised error ``e`` (n,), clipped to [-1, 1]."""
-        z = np.clip(e, -1.0, 1.0, out=out)
+        z = np.minimum(e, 1.0, out=out)
+        np.maximum(z, -1.0, out=z)
         z += self.offset
         return np.interp(z, self._xp, self._fp)
 

@@ -304,7 +304,8 @@ class DriverModel:
         self.a_filt = a_f
         da = a_ref - a_f
         e = da * np.where(da >= 0.0, 1.0 / self.a_max, 1.0 / self.b_max)
-        np.clip(e, -1.0, 1.0, out=e)
+        np.minimum(e, 1.0, out=e)  # clip to [-1, 1] (np.clip's wrapper costs ~7 us)
+        np.maximum(e, -1.0, out=e)
         if self._any_fresh:
             self._e_prev = np.where(self._e_fresh, e, self._e_prev)
             self._e_fresh[:] = False
@@ -316,7 +317,8 @@ class DriverModel:
         dp += p.kd * (e - self._e_prev)
         self._e_prev = e
         ped = self.pedal + dp
-        np.clip(ped, -1.0, 1.0, out=ped)
+        np.minimum(ped, 1.0, out=ped)
+        np.maximum(ped, -1.0, out=ped)
         # 6. pedal switch
         foot = self.foot
         if self.switch_time > 0:
