@@ -50,7 +50,7 @@ def lateral_acceleration(speed, curvature) -> np.ndarray:
 
 
 def wrap_angle(angle, out=None) -> np.ndarray:
-    """Angles wrapped to [-pi, pi), rad."""
+    """Angles wrapped to [-pi, pi), rad (rounding may give pi itself)."""
     out = np.add(angle, np.pi, out=out)
     np.mod(out, 2.0 * np.pi, out=out)
     out -= np.pi

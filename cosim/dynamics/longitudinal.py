@@ -31,7 +31,8 @@ Modelling choices (the spec leaves these open):
   both directions of power flow.
 - Automatic gearbox: upshift when the engine speed exceeds the upshift line, downshift when it
   falls below the downshift line; both lines are linear in the throttle between their closed- and
-  full-throttle values (kick-down included). The gear is chosen once per call (per SUMO step,
+  full-throttle values (kick-down included); no upshift while the brake is pressed (a lifted
+  foot without braking may upshift, as real boxes do). The gear is chosen once per call (per SUMO step,
   0.1 s) from the speed at its start and the new pedal, and held over the sub-steps: at most one
   shift per step (a real shift takes 0.2-0.5 s), no torque interruption during a shift. Parameters are validated so an upshift never lands below the
   downshift line (no hunting).
@@ -217,7 +218,9 @@ def step(
     # The gearbox: at most one shift per call, decided on the speed at the start of the step and
     # the new pedal (wheel-side engine speed, not the slipping floor), then held for the step.
     np.multiply(v, t.krpm[gear], out=w)
-    gear += w > up
+    upshift = w > up
+    upshift &= brake == t.zero  # no upshift while the brake is pressed
+    gear += upshift
     gear -= w < down
     np.maximum(gear, t.first, out=gear)
     np.minimum(gear, t.top, out=gear)
