@@ -21,6 +21,7 @@ from cosim.dynamics.longitudinal import (
     init_state,
     max_acceleration,
     max_deceleration,
+    reset,
     simulate,
     step,
 )
@@ -36,6 +37,7 @@ __all__ = [
     "max_acceleration",
     "max_deceleration",
     "polyline_curvature",
+    "reset",
     "simulate",
     "steering_angle",
     "step",

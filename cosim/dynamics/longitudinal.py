@@ -30,12 +30,12 @@ Modelling choices (the spec leaves these open):
   delivers its torque there; no torque multiplication, no creep. Driveline efficiency applies in
   both directions of power flow.
 - Automatic gearbox: upshift when the engine speed exceeds the upshift line, downshift when it
-  falls below the downshift line; both lines are linear in the throttle between their closed- and
-  full-throttle values (kick-down included); no upshift while the brake is pressed (a lifted
-  foot without braking may upshift, as real boxes do). The gear is chosen once per call (per SUMO step,
-  0.1 s) from the speed at its start and the new pedal, and held over the sub-steps: at most one
-  shift per step (a real shift takes 0.2-0.5 s), no torque interruption during a shift. Parameters are validated so an upshift never lands below the
-  downshift line (no hunting).
+  falls below the downshift line; both lines are linear in the throttle between their closed-
+  and full-throttle values (kick-down included); no upshift while the brake is pressed (lifting
+  the foot without braking may upshift, as real boxes do). The gear is chosen once per call
+  (per SUMO step, 0.1 s) from the speed at its start and the new pedal, then held over the
+  sub-steps: at most one shift per step (a real shift takes 0.2-0.5 s), no torque interruption.
+  Parameters are validated so that an upshift never lands below the downshift line (no hunting).
 - Rotating masses: one mass factor delta for all gears (1.08, Gillespie's eq. 2-19 at the middle
   gear) while the tyres grip. Gillespie's factor grows to ~1.6 in first gear through the engine
   inertia, but with a torque converter the engine is decoupled at low speed, and a constant
@@ -271,6 +271,27 @@ def init_state(n: int, speed, params: VehicleParams, pedal: float = 0.0) -> Dyna
     gear = np.maximum((wheel_rpm >= down[:, None]).sum(axis=1), 1).astype(np.int64)
     rpm = np.maximum(speed * t.krpm[gear], floor)
     return DynamicsState(speed, np.zeros(n), gear, rpm)
+
+
+def reset(state: DynamicsState, rows, speed, params: VehicleParams, pedal: float = 0.0) -> None:
+    """Re-initialise the vehicles at ``rows`` in place (e.g. a crashed car re-inserted).
+
+    Parameters
+    ----------
+    state : DynamicsState
+    rows : (k,) int or (n,) bool
+        Vehicles to reset.
+    speed : float or (k,) float, m/s
+    params : VehicleParams
+    pedal : float
+        As in :func:`init_state`.
+    """
+    rows = np.flatnonzero(rows) if np.asarray(rows).dtype == bool else np.asarray(rows, dtype=np.intp)
+    fresh = init_state(rows.size, speed, params, pedal)
+    state.speed[rows] = fresh.speed
+    state.accel[rows] = fresh.accel
+    state.gear[rows] = fresh.gear
+    state.rpm[rows] = fresh.rpm
 
 
 def acceleration(speed, gear, pedal, params: VehicleParams, grade=0.0) -> np.ndarray:

@@ -13,6 +13,7 @@ from cosim.dynamics import (
     init_state,
     max_acceleration,
     max_deceleration,
+    reset,
     simulate,
     step,
 )
@@ -267,3 +268,19 @@ def test_bad_arguments(params):
         step(s, np.zeros(1), 0.0, params)
     with pytest.raises(ValueError, match="substeps"):
         step(s, np.zeros(1), DT, params, substeps=0)
+
+
+def test_reset_rows(params):
+    s = init_state(5, 30.0, params)
+    s = step(s, np.ones(5), DT, params)
+    reset(s, np.array([1, 3]), np.array([0.0, 12.0]), params)
+    fresh = init_state(2, np.array([0.0, 12.0]), params)
+    np.testing.assert_array_equal(s.speed[[1, 3]], fresh.speed)
+    np.testing.assert_array_equal(s.gear[[1, 3]], fresh.gear)
+    np.testing.assert_array_equal(s.rpm[[1, 3]], fresh.rpm)
+    assert np.all(s.accel[[1, 3]] == 0.0)
+    assert np.all(s.accel[[0, 2, 4]] > 0.0)
+    mask = np.zeros(5, bool)
+    mask[0] = True
+    reset(s, mask, 5.0, params)
+    assert s.speed[0] == 5.0
