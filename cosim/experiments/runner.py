@@ -1,0 +1,310 @@
+"""Running many scenarios: one directory per run, skip finished runs, serial or on Dask.
+
+A :class:`RunSpec` is one run: a configuration name, a validated scenario (its seed included)
+and the run's own output directory (by convention ``DIR/runs/<config>-seed<k>/``).
+:func:`run_spec` executes one spec *in the current process*; :func:`run_specs` executes many,
+serially or on a Dask cluster, with a progress bar over runs.
+
+Choices made here:
+
+- **Finished runs are skipped**: a run directory counts as finished when its ``metadata.json``
+  says ``"complete": true`` *and* its ``scenario.toml`` is the text of the spec's scenario
+  (``cosim.scenario.dump_scenario``). A directory holding a different scenario (the sweep file
+  was edited) or a partial run is run again and overwritten; the record's ``status`` says which.
+- **A failed run does not stop the others**: any exception inside a run (including
+  :class:`cosim.engine.RunIncomplete`, whose partial outputs stay on disk marked incomplete) is
+  caught and returned as a record with ``status = "failed"`` and the error text; a worker
+  process that dies is reported the same way.
+- **One simulation per process**: libsumo holds one simulation per process and is not
+  thread-safe. The local cluster is ``LocalCluster(processes=True, threads_per_worker=1)`` with
+  one worker per core, and :func:`run_spec` additionally holds a process-wide lock, so even a
+  multi-threaded worker of an external cluster (``scheduler = "tcp://..."``) never runs two
+  simulations in one process at once (it then runs them one after another).
+- Only a small :class:`RunRecord` (status, summary dict) travels back from a worker; the tables
+  are read from the run directories afterwards (:func:`load_run`).
+"""
+
+from __future__ import annotations
+
+import json
+import logging
+import os
+import threading
+import traceback
+from collections.abc import Callable, Iterable, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import pandas as pd
+
+from cosim.config import ConfigError
+from cosim.scenario import Scenario, dump_scenario
+
+_SIM_LOCK = threading.Lock()
+"""one simulation per process at a time (libsumo)"""
+
+STATUSES = ("done", "skipped", "failed")
+
+
+@dataclass(frozen=True)
+class RunSpec:
+    """One run of a study or sweep."""
+
+    config: str
+    """configuration name (e.g. ``camp`` or ``per=0.3_algorithm=camp``); no seed in it"""
+    scenario: Scenario
+    out_dir: Path
+    params: tuple[tuple[str, Any], ...] = ()
+    """the (dotted key, value) pairs that define this configuration (for tables)"""
+
+    @property
+    def seed(self) -> int:
+        return int(self.scenario.seed)
+
+    @property
+    def key(self) -> str:
+        return run_key(self.config, self.seed)
+
+
+@dataclass
+class RunRecord:
+    """What a run returned (small: safe to send from a Dask worker)."""
+
+    key: str
+    config: str
+    seed: int
+    out_dir: str
+    status: str
+    """done (ran now), skipped (finished before), failed"""
+    complete: bool
+    wall_time_s: float | None = None
+    summary: dict[str, Any] = field(default_factory=dict)
+    error: str | None = None
+    params: tuple[tuple[str, Any], ...] = ()
+
+    @property
+    def ok(self) -> bool:
+        return self.status in ("done", "skipped") and self.complete
+
+
+def run_key(config: str, seed: int) -> str:
+    """Directory name of a run: ``<config>-seed<k>``."""
+    return f"{config}-seed{int(seed)}"
+
+
+def read_json(path: Path) -> dict[str, Any] | None:
+    try:
+        return json.loads(Path(path).read_text())
+    except (OSError, ValueError):
+        return None
+
+
+def is_finished(out_dir: str | Path, scenario: Scenario) -> bool:
+    """True when ``out_dir`` holds a complete run of exactly ``scenario``."""
+    out = Path(out_dir)
+    meta = read_json(out / "metadata.json")
+    if not meta or meta.get("complete") is not True:
+        return False
+    try:
+        stored = (out / "scenario.toml").read_text()
+    except OSError:
+        return False
+    return stored == dump_scenario(scenario) and (out / "summary.json").is_file()
+
+
+def _record_from_dir(spec: RunSpec, status: str) -> RunRecord:
+    out = Path(spec.out_dir)
+    meta = read_json(out / "metadata.json") or {}
+    return RunRecord(
+        key=spec.key, config=spec.config, seed=spec.seed, out_dir=str(out), status=status,
+        complete=bool(meta.get("complete")), wall_time_s=meta.get("wall_time_s"),
+        summary=read_json(out / "summary.json") or {}, params=spec.params,
+    )
+
+
+def run_spec(spec: RunSpec, force: bool = False) -> RunRecord:
+    """Run one spec in this process (skipped when already finished, unless ``force``).
+
+    Never raises for a failing run: the error is in the returned record.
+    """
+    if not force and is_finished(spec.out_dir, spec.scenario):
+        return _record_from_dir(spec, "skipped")
+    with _SIM_LOCK:
+        try:
+            from cosim.engine import run
+
+            res = run(spec.scenario, out_dir=spec.out_dir, progress=False)
+        except Exception as err:  # noqa: BLE001 - reported, the other runs go on
+            tb = traceback.format_exception_only(type(err), err)
+            cause = getattr(err, "cause", None)
+            if cause is not None:
+                tb += traceback.format_exception_only(type(cause), cause)
+            return RunRecord(key=spec.key, config=spec.config, seed=spec.seed,
+                             out_dir=str(spec.out_dir), status="failed", complete=False,
+                             error="".join(tb).strip(), params=spec.params)
+    return RunRecord(key=spec.key, config=spec.config, seed=spec.seed, out_dir=str(spec.out_dir),
+                     status="done", complete=res.complete,
+                     wall_time_s=res.metadata.get("wall_time_s"), summary=res.summary,
+                     params=spec.params)
+
+
+def check_unique(specs: Sequence[RunSpec]) -> None:
+    """Two specs writing into one directory is an input error."""
+    seen: dict[str, str] = {}
+    for s in specs:
+        d = str(Path(s.out_dir).resolve())
+        if d in seen:
+            raise ConfigError("runs", s.key, f"two runs would write into {d} (also {seen[d]}); "
+                              "give the configurations distinct names or seeds")
+        seen[d] = s.key
+
+
+def run_specs(
+    specs: Sequence[RunSpec],
+    scheduler: str = "local",
+    workers: int | None = None,
+    progress: bool = True,
+    force: bool = False,
+    on_record: Callable[[RunRecord], None] | None = None,
+) -> list[RunRecord]:
+    """Run ``specs``; returns one record per spec, in the order of ``specs``.
+
+    Parameters
+    ----------
+    scheduler : "serial" (this process, one after another), "local" (a Dask LocalCluster of
+        ``workers`` single-threaded worker processes, default one per core), or the address of
+        a running Dask scheduler (e.g. ``tcp://10.0.0.1:8786``).
+    workers : number of local worker processes (``local`` only; default ``os.cpu_count()``,
+        capped at the number of runs to do).
+    progress : a tqdm bar over runs on stderr.
+    force : run even finished runs again.
+    on_record : called with each record as it arrives (e.g. to print failures).
+    """
+    specs = list(specs)
+    check_unique(specs)
+    if workers is not None and workers < 1:
+        raise ConfigError("workers", workers, "must be at least 1")
+    records: dict[str, RunRecord] = {}
+    todo: list[RunSpec] = []
+    for s in specs:
+        if not force and is_finished(s.out_dir, s.scenario):
+            records[s.key + "|" + str(s.out_dir)] = _record_from_dir(s, "skipped")
+        else:
+            todo.append(s)
+    bar = None
+    if progress:
+        from tqdm import tqdm
+
+        bar = tqdm(total=len(specs), initial=len(specs) - len(todo), unit="run", desc="runs",
+                   dynamic_ncols=True)
+
+    def got(spec: RunSpec, rec: RunRecord) -> None:
+        records[spec.key + "|" + str(spec.out_dir)] = rec
+        if bar is not None:
+            bar.update(1)
+            if rec.status == "failed":
+                bar.write(f"run {rec.key} failed: {rec.error}")
+        if on_record is not None:
+            on_record(rec)
+
+    try:
+        if todo and scheduler == "serial":
+            for s in todo:
+                got(s, run_spec(s, force=True))
+        elif todo:
+            _run_dask(todo, scheduler, workers, got)
+    finally:
+        if bar is not None:
+            bar.close()
+    return [records[s.key + "|" + str(s.out_dir)] for s in specs]
+
+
+def _run_forced(spec: RunSpec) -> RunRecord:
+    return run_spec(spec, force=True)
+
+
+def _run_dask(todo: list[RunSpec], scheduler: str, workers: int | None,
+              got: Callable[[RunSpec, RunRecord], None]) -> None:
+    from dask.distributed import Client, LocalCluster, as_completed
+
+    cluster = None
+    if scheduler == "local":
+        n = min(workers or os.cpu_count() or 1, len(todo))
+        cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True,
+                               dashboard_address=None, silence_logs=logging.ERROR)
+        client = Client(cluster)
+    else:
+        if "://" not in scheduler and ":" not in scheduler:
+            raise ConfigError("scheduler", scheduler,
+                              "must be 'local', 'serial' or a Dask scheduler address host:port")
+        try:
+            client = Client(scheduler, timeout="20s")
+        except OSError as err:
+            raise ConfigError("scheduler", scheduler, f"cannot connect ({err})") from None
+    try:
+        futures = {}
+        for i, s in enumerate(todo):
+            fut = client.submit(_run_forced, s, key=f"cosim-run-{i}-{s.key}", pure=False,
+                                retries=0)
+            futures[fut] = s
+        for fut in as_completed(list(futures)):
+            s = futures[fut]
+            try:
+                rec = fut.result()
+            except Exception as err:  # noqa: BLE001 - e.g. the worker process died
+                rec = RunRecord(key=s.key, config=s.config, seed=s.seed, out_dir=str(s.out_dir),
+                                status="failed", complete=False,
+                                error=f"worker failed: {err!r}", params=s.params)
+            got(s, rec)
+    finally:
+        client.close()
+        if cluster is not None:
+            cluster.close()
+
+
+# ---------------------------------------------------------------------- reading runs back
+@dataclass
+class RunData:
+    """The outputs of one finished run directory."""
+
+    out_dir: Path
+    summary: dict[str, Any]
+    metadata: dict[str, Any]
+    collisions: pd.DataFrame
+    vehicles: pd.DataFrame
+    warnings: pd.DataFrame
+
+
+def load_run(out_dir: str | Path) -> RunData:
+    """Read a run directory written by :func:`cosim.engine.run` (missing warnings: empty)."""
+    out = Path(out_dir)
+
+    def pq(name: str) -> pd.DataFrame:
+        p = out / name
+        return pd.read_parquet(p) if p.is_file() else pd.DataFrame()
+
+    return RunData(out, read_json(out / "summary.json") or {},
+                   read_json(out / "metadata.json") or {}, pq("collisions.parquet"),
+                   pq("vehicles.parquet"), pq("warnings.parquet"))
+
+
+def records_frame(records: Iterable[RunRecord]) -> pd.DataFrame:
+    """One row per run: key, config, seed, the configuration's parameters, status, numbers."""
+    rows = []
+    for r in records:
+        row: dict[str, Any] = {"key": r.key, "config": r.config, "seed": r.seed}
+        for k, v in r.params:
+            row[k] = v if not isinstance(v, list | tuple | dict) else json.dumps(v)
+        row.update({"status": r.status, "complete": r.complete, "wall_time_s": r.wall_time_s})
+        s = r.summary or {}
+        for k in ("collisions", "simulated_time_s", "real_time_factor", "mean_speed_at_end",
+                  "distance_total_km", "warnings", "warnings_positive"):
+            if k in s and not isinstance(s[k], dict | list):
+                row[k] = s[k]
+        for c, v in (s.get("collisions_by_class") or {}).items():
+            row[f"collisions_{c}"] = v
+        row["error"] = r.error or ""
+        row["out_dir"] = r.out_dir
+        rows.append(row)
+    return pd.DataFrame(rows)
