@@ -52,11 +52,13 @@ class RunSpec:
     """One run of a study or sweep."""
 
     config: str
-    """configuration name (e.g. ``camp`` or ``per=0.3_algorithm=camp``); no seed in it"""
+    """configuration name (e.g. ``camp`` or ``per-0.3_algorithm-camp``); no seed in it"""
     scenario: Scenario
     out_dir: Path
     params: tuple[tuple[str, Any], ...] = ()
     """the (dotted key, value) pairs that define this configuration (for tables)"""
+    trace_rows: tuple[int, ...] = ()
+    """rows whose speed, acceleration and pedal are recorded every step (traces.parquet)"""
 
     @property
     def seed(self) -> int:
@@ -113,6 +115,11 @@ def is_finished(out_dir: str | Path, scenario: Scenario) -> bool:
     return stored == dump_scenario(scenario) and (out / "summary.json").is_file()
 
 
+def _finished(spec: RunSpec) -> bool:
+    return is_finished(spec.out_dir, spec.scenario) and (
+        not spec.trace_rows or (Path(spec.out_dir) / "traces.parquet").is_file())
+
+
 def _record_from_dir(spec: RunSpec, status: str) -> RunRecord:
     out = Path(spec.out_dir)
     meta = read_json(out / "metadata.json") or {}
@@ -128,13 +135,14 @@ def run_spec(spec: RunSpec, force: bool = False) -> RunRecord:
 
     Never raises for a failing run: the error is in the returned record.
     """
-    if not force and is_finished(spec.out_dir, spec.scenario):
+    if not force and _finished(spec):
         return _record_from_dir(spec, "skipped")
     with _SIM_LOCK:
         try:
-            from cosim.engine import run
+            from cosim.engine import Engine
 
-            res = run(spec.scenario, out_dir=spec.out_dir, progress=False)
+            res = Engine(spec.scenario, out_dir=spec.out_dir, progress=False,
+                         trace_rows=list(spec.trace_rows) or None).run()
         except Exception as err:  # noqa: BLE001 - reported, the other runs go on
             tb = traceback.format_exception_only(type(err), err)
             cause = getattr(err, "cause", None)
@@ -188,7 +196,7 @@ def run_specs(
     records: dict[str, RunRecord] = {}
     todo: list[RunSpec] = []
     for s in specs:
-        if not force and is_finished(s.out_dir, s.scenario):
+        if not force and _finished(s):
             records[s.key + "|" + str(s.out_dir)] = _record_from_dir(s, "skipped")
         else:
             todo.append(s)
@@ -274,19 +282,22 @@ class RunData:
     collisions: pd.DataFrame
     vehicles: pd.DataFrame
     warnings: pd.DataFrame
+    traces: pd.DataFrame
 
 
 def load_run(out_dir: str | Path) -> RunData:
-    """Read a run directory written by :func:`cosim.engine.run` (missing warnings: empty)."""
+    """Read a run directory written by :func:`cosim.engine.run` (missing tables: empty)."""
     out = Path(out_dir)
 
     def pq(name: str) -> pd.DataFrame:
         p = out / name
-        return pd.read_parquet(p) if p.is_file() else pd.DataFrame()
+        # partitioning=None: a directory name like "a=b" is not a Hive partition here
+        return pd.read_parquet(p, partitioning=None) if p.is_file() else pd.DataFrame()
 
     return RunData(out, read_json(out / "summary.json") or {},
                    read_json(out / "metadata.json") or {}, pq("collisions.parquet"),
-                   pq("vehicles.parquet"), pq("warnings.parquet"))
+                   pq("vehicles.parquet"), pq("warnings.parquet"),
+                   pq("traces.parquet"))
 
 
 def records_frame(records: Iterable[RunRecord]) -> pd.DataFrame:

@@ -30,8 +30,9 @@ runs, so a bad key or value stops the sweep with one :class:`cosim.config.Config
 it (prefixed ``sweep.`` for the sweep's own keys, e.g. ``sweep.grid.radio.per``).
 
 Configuration names: a ``[[runs]]`` entry's ``name`` (or ``run<k>``) joined with the grid
-values as ``<last key part>=<value>`` (``per=0.3_algorithm=camp``), characters outside
-``[A-Za-z0-9._=+-]`` replaced by ``_``. Each run writes into ``OUT/runs/<config>-seed<k>/``.
+values as ``<last key part>-<value>`` (``per-0.3_algorithm-camp``), characters outside
+``[A-Za-z0-9._+-]`` replaced by ``_`` (no ``=``: pyarrow would read ``key=value`` directory
+names as Hive partitions). Each run writes into ``OUT/runs/<config>-seed<k>/``.
 Outputs: ``OUT/sweep.csv`` and ``OUT/sweep.md`` (one row per run: parameters, status,
 collisions, ...), ``OUT/failures.txt`` when runs failed.
 """
@@ -149,7 +150,7 @@ def load_sweep(path: str | Path) -> Sweep:
     return parse_sweep(data, p.resolve().parent, default_name=p.stem)
 
 
-_SAFE = re.compile(r"[^A-Za-z0-9._=+-]")
+_SAFE = re.compile(r"[^A-Za-z0-9._+-]")
 
 
 def _fmt(v: Any) -> str:
@@ -164,7 +165,7 @@ def _fmt(v: Any) -> str:
 
 def config_name(parts: list[tuple[str, Any]], prefix: str = "") -> str:
     bits = [prefix] if prefix else []
-    bits += [f"{k.split('.')[-1]}={_fmt(v)}" for k, v in parts if k != "seed"]
+    bits += [f"{k.split('.')[-1]}-{_fmt(v)}" for k, v in parts if k != "seed"]
     name = "_".join(bits) or "base"
     return _SAFE.sub("_", name)
 

@@ -1,0 +1,140 @@
+"""``cosim study``, ``cosim compare``, ``cosim sweep``: sub-commands for :mod:`cosim.cli`.
+
+:func:`add_parsers` registers them on the main parser's sub-parsers; each sets ``func`` to a
+function of the parsed arguments returning the exit code: 0 when every run finished, 3 when
+some runs failed (the others are complete and in the tables). Bad input raises
+:class:`cosim.config.ConfigError` before any run starts (the main CLI prints it, exit 2).
+A finished study or sweep re-run with the same arguments skips every run and only rewrites the
+tables, figures and report.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+
+from cosim.config import ConfigError
+
+EXIT_OK = 0
+EXIT_SOME_FAILED = 3
+
+
+def _scenario_options(p: argparse.ArgumentParser, mode: bool = True) -> None:
+    p.add_argument("scenario", nargs="?", help="scenario TOML (default: the paper's study)")
+    if mode:
+        p.add_argument("--mode", choices=["dil", "cfm"], help="driver in the loop or SUMO's IDM")
+    p.add_argument("--duration", type=float, help="simulated seconds per run")
+    p.add_argument("--vehicles", type=int, help="fleet size")
+    p.add_argument("--net", help="a SUMO .net.xml (or a shipped network name)")
+    p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
+                   help="any scenario field, e.g. --set radio.per=0.5 (TOML value syntax)")
+
+
+def _cluster_options(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--scheduler", default="local",
+                   help="'local' (a Dask cluster of single-threaded worker processes, default), "
+                        "'serial' (this process), or the address of a Dask scheduler")
+    p.add_argument("--workers", type=int, help="local worker processes (default: one per core)")
+    p.add_argument("--force", action="store_true", help="run finished runs again")
+    p.add_argument("--quiet", action="store_true", help="no progress bar")
+
+
+def _overrides(args: argparse.Namespace) -> dict:
+    from cosim.cli import overrides_from_args
+
+    return overrides_from_args(args)
+
+
+def _positive(name: str, value: int | None) -> None:
+    if value is not None and value < 1:
+        raise ConfigError(name, value, "must be at least 1")
+
+
+def _report_failures(records) -> int:
+    failed = [r for r in records if not r.ok]
+    for r in failed:
+        last = (r.error or r.status).strip().splitlines()[-1]
+        print(f"cosim: run {r.key} failed: {last}", file=sys.stderr)
+    return EXIT_SOME_FAILED if failed else EXIT_OK
+
+
+def cmd_study(args: argparse.Namespace) -> int:
+    from cosim.experiments.study import STUDY_ALGORITHMS, run_study
+
+    _positive("--seeds", args.seeds)
+    _positive("--workers", args.workers)
+    algos = (tuple(a.strip() for a in args.algorithms.split(",") if a.strip())
+             if args.algorithms else STUDY_ALGORITHMS)
+    res = run_study(args.scenario, seeds=args.seeds, out_dir=args.out, algorithms=algos,
+                    overrides=_overrides(args), scheduler=args.scheduler, workers=args.workers,
+                    progress=not args.quiet, kinematics=not args.no_kinematics, force=args.force)
+    print((res.out_dir / "tables" / "study.md").read_text())
+    print(f"cosim: study of {len(res.records)} runs in {res.out_dir}; report {res.report}")
+    return _report_failures(res.records)
+
+
+def cmd_compare(args: argparse.Namespace) -> int:
+    from cosim.experiments.compare import run_compare
+
+    _positive("--workers", args.workers)
+    ngsim = None if args.ngsim == "none" else args.ngsim
+    res = run_compare(args.scenario, args.out, overrides=_overrides(args), ngsim=ngsim,
+                      scheduler=args.scheduler, workers=args.workers, progress=not args.quiet,
+                      force=args.force)
+    print((res.out_dir / "compare.md").read_text())
+    print(f"cosim: comparison in {res.out_dir}; report {res.report}")
+    return _report_failures(res.records)
+
+
+def cmd_sweep(args: argparse.Namespace) -> int:
+    from cosim.experiments.sweep import run_sweep
+
+    _positive("--workers", args.workers)
+    records = run_sweep(args.sweep, args.out, scheduler=args.scheduler, workers=args.workers,
+                        progress=not args.quiet, force=args.force)
+    done = sum(r.status == "done" for r in records)
+    skipped = sum(r.status == "skipped" for r in records)
+    print(f"cosim: sweep of {len(records)} runs ({done} run now, {skipped} finished before, "
+          f"{len(records) - done - skipped} failed); table {args.out}/sweep.csv")
+    return _report_failures(records)
+
+
+def add_parsers(subparsers) -> None:
+    """Register ``study``, ``compare`` and ``sweep`` on ``subparsers``."""
+    p = subparsers.add_parser(
+        "study", help="the paper's study: no FCW, CAMP, NHTSA x3 over several seeds",
+        description="Run every FCW configuration on the same population and seeds; write "
+                    "tables (mean, 95 %% CI over seeds), figures and report.html into --out.")
+    _scenario_options(p)
+    p.add_argument("--seeds", type=int, default=2,
+                   help="number of seeds: the scenario's seed and the next ones (default 2)")
+    p.add_argument("--algorithms", help="comma-separated FCW configurations "
+                                        "(default none,camp,nhtsa-early,nhtsa-intermediate,"
+                                        "nhtsa-imminent)")
+    p.add_argument("--out", default="runs/study", help="output directory (default runs/study)")
+    p.add_argument("--no-kinematics", action="store_true",
+                   help="skip the scripted kinematic-response runs")
+    _cluster_options(p)
+    p.set_defaults(func=cmd_study)
+
+    p = subparsers.add_parser(
+        "compare", help="pure CFM against driver in the loop on the same population and seed")
+    _scenario_options(p, mode=False)
+    p.add_argument("--seed", type=int, help="random seed")
+    p.add_argument("--fcw", help="FCW algorithm observing both modes (default: the scenario's, "
+                                 "or camp)")
+    p.add_argument("--ngsim", default="default",
+                   help="NGSIM file for the headway comparison (default: the shipped I-80 "
+                        "pair file; 'none' to skip)")
+    p.add_argument("--out", default="runs/compare", help="output directory")
+    _cluster_options(p)
+    p.set_defaults(func=cmd_compare)
+
+    p = subparsers.add_parser(
+        "sweep", help="a grid or list of runs over scenario fields, on Dask",
+        description="Sweep file format: see cosim.experiments.sweep (base, seeds, [set], "
+                    "[grid], [[runs]]).")
+    p.add_argument("sweep", help="sweep TOML file")
+    p.add_argument("--out", default="runs/sweep", help="output directory (default runs/sweep)")
+    _cluster_options(p)
+    p.set_defaults(func=cmd_sweep)
