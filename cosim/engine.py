@@ -63,9 +63,12 @@ class Results:
 
 
 COLLISION_COLUMNS = [
-    "time", "collider", "victim", "collider_class", "victim_class", "collider_speed",
-    "victim_speed", "lane", "pos", "type", "pile_up", "block_until",
+    "collider_distracted", "collider_distracted_now", "collider_emergency", "victim_accel", "victim_emergency",
+    "victim_wrecked", "victim_lane_change_age", "collider_thw", "collider_gap",
+    "collider_speed_cosim", "time", "collider", "victim", "collider_class", "victim_class",
+    "collider_speed", "victim_speed", "lane", "pos", "type", "pile_up", "block_until",
 ]
+"""collisions.parquet before attribution (which adds at_fault, at_fault_class, cause, f_*)"""
 
 
 def _write_atomic(path: Path, write) -> None:
@@ -150,6 +153,11 @@ class Engine:
         self.driver = DriverModel(self.pop, sc.driver, sc.step_length, self.rng["driver"],
                                   self.a_max, self.b_max)
         self.dyn = dynamics.init_state(self.pop.n, sc.fleet.depart_speed, vp)
+        # s, when each driver last had its eyes off the road (collision attribution)
+        self.last_distracted = np.full(self.pop.n, -np.inf)
+        # a crash counts as distraction-caused when the eyes were off the road within this
+        # window before it: the 1.4 s perception delay plus 1.5 s to react to the late view
+        self.distraction_window = float(sc.driver.reaction_time) + 1.5
         self._dyn_step = dynamics.step
         self._dyn_init = dynamics.init_state
 
@@ -181,7 +189,9 @@ class Engine:
             thw_before = self._thw_ring[(self.steps_done - 1) % self._thw_lag, i]
             rows += [i, j]
             self.crash_rows.append({
-                "collider_distracted": bool(self.driver.distracted[i]) if dil else False,
+                "collider_distracted": bool(
+                    self.t - self.last_distracted[i] <= self.distraction_window) if dil else False,
+                "collider_distracted_now": bool(self.driver.distracted[i]) if dil else False,
                 "collider_emergency": bool(self.driver.emergency[i]) if dil else False,
                 "victim_accel": float(a[j]),
                 "victim_emergency": bool(self.driver.emergency[j]) if dil else False,
@@ -403,6 +413,7 @@ class Engine:
         dyn = self.dyn
         pedal = self.driver.step(self.t, dyn.speed, dyn.accel, st.gap, st.leader_speed,
                                  st.leader >= 0)
+        self.last_distracted[self.driver.distracted] = self.t
         self._dyn_step(dyn, pedal, self.sc.step_length, self.sc.vehicle, out=dyn)
         self._apply_scripts()
         held = st.wrecked | ~st.active
@@ -434,9 +445,7 @@ class Engine:
         sc = self.sc
         from cosim.metrics import attribute_collisions, summary_tables
 
-        raw = pd.DataFrame(self.crash_rows)
-        if raw.empty:
-            raw = pd.DataFrame(columns=COLLISION_COLUMNS)
+        raw = pd.DataFrame(self.crash_rows, columns=COLLISION_COLUMNS)
         collisions = attribute_collisions(raw, sc.attribution)
         self.warnings.close(self.t)
         warnings = self.warnings.frame()
@@ -467,6 +476,8 @@ class Engine:
             "class_shares": {c: round(float(k) / self.pop.n, 4) for c, k in zip(CLASSES, counts)},
             "active_at_end": int(self.bridge.state.active.sum()),
             "waiting_for_reinsertion": self.aftermath.waiting,
+            "pending_insertion_at_end": int(self.bridge.state.pending.sum()),
+            "wrecks_at_end": int(self.bridge.state.wrecked.sum()),
             "removed_after_crash": int(self.aftermath.removed_total),
             "reinserted": int(self.aftermath.reinserted_total),
             "mean_speed_at_end": float(np.nanmean(self.bridge.state.speed[self.bridge.state.active]))

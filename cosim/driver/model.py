@@ -23,7 +23,9 @@ simulation step. Per step, for all vehicles at once:
    s0" combined with the 1.4 s delay makes a driver stopped behind a standing car pull away,
    notice its own motion 1.4 s late and bump into it (seen with cosim.dynamics: stop at 10 m,
    contact after three creep cycles). With it the driver waits, and pulls away 1.4 s after
-   the leader does (a start-up delay, as in real queues).
+   the leader does (a start-up delay, as in real queues). The hold applies only within
+   ``standstill_gap`` (10 m) of the stopped leader: a car stopped far behind a standing one (the
+   fleet starts from rest, 40 m apart) drives up to it.
 5. **Fuzzy-PD pedal rate** on the normalised error e = clip((a_ref - a_filt) / a_max, -1, 1)
    (divided by b_max instead when negative):
 
@@ -290,13 +292,22 @@ class DriverModel:
         self.perceived_gap = d_gap
         self.perceived_leader_speed = d_vl
         self.perceived_speed = d_v
-        # 4. reference acceleration on the delayed view
+        # 4. reference acceleration on the delayed view (anticipated to now, if enabled)
+        if p.anticipation:
+            # temporal anticipation (Treiber, Kesting & Helbing 2006, Physica A 360, eq. 9):
+            # the driver extrapolates the gap it perceived T ago with the relative speed it
+            # perceived then; the leader keeps its perceived speed
+            with np.errstate(invalid="ignore"):
+                a_gap = np.maximum(d_gap - self.reaction_time * (d_v - d_vl), 0.1)
+            a_gap = np.where(np.isfinite(d_gap), a_gap, np.inf)
+        else:
+            a_gap = d_gap
         a_ref = idm_acceleration(
-            d_v if p.delay_own_speed else speed, d_gap, d_vl, self.v0, self.tau, self.s0,
+            d_v if p.delay_own_speed else speed, a_gap, d_vl, self.v0, self.tau, self.s0,
             self.alpha, self.beta, self.delta, b_floor=self.b_max,
         )
         if p.standstill_hold:
-            hold = (speed <= p.stop_speed) & (d_vl <= p.stop_speed) & (d_gap < np.inf)
+            hold = (speed <= p.stop_speed) & (d_vl <= p.stop_speed) & (d_gap <= p.standstill_gap)
             np.minimum(a_ref, 0.0, out=a_ref, where=hold)
         self.a_ref = a_ref
         # 5. fuzzy-PD pedal rate

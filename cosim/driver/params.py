@@ -80,12 +80,19 @@ class DriverParams:
     """s, mean eyes-off-road episode (ours; glances > 2 s raise crash risk, Klauer et al. 2006)"""
     distraction_min_duration: float = 1.0
     """s, shortest episode: episodes are min + exponential (ours, see distraction module)"""
-    delay_own_speed: bool = True
+    delay_own_speed: bool = False
     """IDM uses the own speed perceived reaction_time ago (True) or the current one (False).
     True: the whole scene is 1.4 s old; drivers with tau < ~1.6 s then oscillate behind a
     steady leader. False: stable following down to tau 1.2 s (ours, see cosim.driver.model)"""
+    anticipation: bool = True
+    """the driver extrapolates the gap perceived reaction_time ago to now with the relative
+    speed perceived then (temporal anticipation of Treiber, Kesting & Helbing 2006, the
+    Human Driver Model); the observations stay 1.4 s old (ours, see cosim.driver.model)"""
     standstill_hold: bool = True
     """a stopped driver does not pull away while the perceived leader is stopped (ours)"""
+    standstill_gap: float = 10.0
+    """m: the standstill hold applies only within this net gap of the stopped leader (a car
+    stopped far behind a standing one, e.g. at the start of a run, drives up to it)"""
     alert_ends_distraction: bool = True
     """an FCW alert brings the eyes back to the road at once (ours)"""
     pedal_rate_max: float = 2.0
@@ -128,6 +135,7 @@ class DriverParams:
         check_range("kd", self.kd, 0.0, 10.0)
         check_range("emergency_min_duration", self.emergency_min_duration, 0.0, 60.0)
         check_range("stop_speed", self.stop_speed, 0.0, 5.0)
+        check_range("standstill_gap", self.standstill_gap, 0.0, 1000.0)
         check(
             isinstance(self.fuzzy_resolution, int) and 101 <= self.fuzzy_resolution <= 100_001,
             "fuzzy_resolution",

@@ -94,18 +94,46 @@ class Aftermath:
                 self.reinsert_at[r] = t
         self.bridge.departed_rows.clear()
         back = []
-        for r in np.flatnonzero(self.reinsert_at <= t + 1e-9):
-            lane, pos, gap, speed = self.bridge.largest_gap()
-            if gap < self.reinsert_gap:
-                break  # try again next step
-            self.bridge.insert(int(r), lane, pos, speed)
-            self.reinsert_at[r] = np.inf
-            back.append(int(r))
+        waiting = np.flatnonzero(self.reinsert_at <= t + 1e-9)
+        if waiting.size:
+            gaps = self.bridge.free_gaps()
+            for r in waiting:
+                spot = self._spot(int(r), gaps)
+                if spot is None:
+                    break  # no gap fits now: try again next step
+                lane, pos, speed = spot
+                self.bridge.insert(int(r), lane, pos, speed)
+                self.reinsert_at[r] = np.inf
+                back.append(int(r))
+                gaps = self.bridge.free_gaps()
         self.reinserted_total += len(back)
         self._next = min(self.clear_at.min(), self.reinsert_at.min())
         if np.isfinite(self.reinsert_at).any():
             self._next = t  # someone is waiting for a gap: look again next step
         return due, np.asarray(back, dtype=np.int64)
+
+    def _spot(self, row: int, gaps) -> tuple[int, float, float] | None:
+        """Where and how fast to re-insert ``row``: the largest gap that passes SUMO's insertion
+        checks with margin. The vehicle enters at the speed of the vehicle behind (so that one is
+        not closing on it), ``follow_time`` s of that speed ahead of it (at least half the
+        ``reinsert_gap``), and only if the space left in front covers its stopping-distance
+        difference to the vehicle ahead (comfortable 2 m/s^2) plus 1 s of travel."""
+        length = float(self.bridge._length[row])
+        for lane, lo, hi, v_behind, v_ahead in gaps:
+            gap = hi - lo
+            if gap < self.reinsert_gap:
+                return None  # sorted: no later gap is larger
+            if np.isnan(v_behind):
+                v = 0.0 if np.isnan(v_ahead) else v_ahead
+            else:
+                v = v_behind
+            v_a = v if np.isnan(v_ahead) else v_ahead
+            back_space = max(self.reinsert_gap / 2, 2.0 * v) if not np.isnan(v_behind) else 1.0
+            front = lo + back_space + length
+            need = 2.0 + v * 1.0 + max(0.0, v * v - v_a * v_a) / (2 * 2.0)
+            if hi - front >= need and front <= float(self.bridge.lanes.length[lane]):
+                return lane, front, v
+        return None
 
     @property
     def waiting(self) -> int:

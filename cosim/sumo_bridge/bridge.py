@@ -19,6 +19,7 @@ bumper-to-bumper gap; lane position stays the front bumper's, as in SUMO.
 from __future__ import annotations
 
 import math
+import os
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -158,7 +159,10 @@ class SumoBridge:
         edge_code = {e: i for i, e in enumerate(dict.fromkeys(self.lanes.edge))}
         self._lane_edge = np.array([edge_code[e] for e in self.lanes.edge])
         self.override_rows: set[int] = set()  # rows scripted in cfm mode (speed mode 32)
-        self.departed_rows: list[int] = []  # rows whose vehicle reached the end of its route
+        self.departed_rows: list[int] = []
+        self.failed_insertions = np.zeros(n, np.int64)  # per row, insertions SUMO refused
+        self._pending_since = np.full(n, np.inf)
+        self.pending_timeout = 1.0  # s a vehicle may wait for SUMO's insertion before a retry  # rows whose vehicle reached the end of its route
         self._odo_base = np.zeros(n)  # m driven by the driver's earlier (removed) vehicles
         self._min_gap = np.full(n, MIN_GAP)
         self._length = np.full(n, 4.5)
@@ -176,6 +180,7 @@ class SumoBridge:
             "--time-to-teleport", "-1",  # never teleport a jammed vehicle
             "--no-step-log", "true",
             "--no-warnings", "true",
+            "--error-log", os.devnull,  # refused insertions are handled (retried), not printed
             "--duration-log.disable", "true",
             *self._extra,
         ]
@@ -226,6 +231,10 @@ class SumoBridge:
 
     def insert(self, row: int, lane: int, pos: float, speed: float) -> str:
         """Insert driver ``row`` at (lane index, front-bumper lane position) with ``speed``."""
+        # SUMO refuses a departure speed above the driver's desired speed on that lane
+        factor = self.types[row].speed_factor if self.types else 1.0
+        speed = min(float(speed), float(self.lanes.speed[lane]) * factor)
+        speed *= 0.5 ** min(int(self.failed_insertions[row]), 10)  # slower after a refusal
         self.generation[row] += 1
         vid = f"d{row}" if self.generation[row] == 1 else f"d{row}.{self.generation[row] - 1}"
         edge = self.lanes.edge[lane]
@@ -244,8 +253,9 @@ class SumoBridge:
         st = self.state
         st.active[row] = False
         st.pending[row] = True  # on the network after the next step, if SUMO can insert it
+        self._pending_since[row] = self.t
         st.wrecked[row] = False
-        st.lane[row] = lane  # where it will appear (largest_gap() counts it there already)
+        st.lane[row] = lane  # where it will appear (free_gaps() counts it there already)
         st.pos[row] = pos
         st.speed[row] = speed
         self._prev_speed[row] = speed
@@ -297,34 +307,36 @@ class SumoBridge:
             st.gap[row] = np.inf
             st.leader_speed[row] = np.nan
 
-    def largest_gap(self) -> tuple[int, float, float, float]:
-        """(lane, middle position, gap length, speed of the vehicle ahead) of the largest free gap.
+    def free_gaps(self) -> list[tuple[int, float, float, float, float]]:
+        """Free gaps within lanes, largest first: (lane, back m, front m, v_behind, v_ahead).
 
-        Gaps are measured within lanes only (a lane's free space before its first and after its
-        last vehicle counts as a gap). Used to re-insert crashed drivers.
+        ``back`` is the front bumper of the vehicle behind (or the lane start), ``front`` the
+        rear bumper of the vehicle ahead (or the lane end); the speeds are those vehicles'
+        (NaN where the gap is open at a lane end). Wrecks, pending insertions and active
+        vehicles all bound gaps. Used to re-insert crashed drivers.
         """
         st = self.state
-        best = (int(self._drive_lanes[0]), 0.0, -1.0, 0.0)
         act = np.flatnonzero((st.active | st.pending) & (st.lane >= 0))
+        out = []
         for lane in self._drive_lanes:
             on = act[st.lane[act] == lane]
             length = float(self.lanes.length[lane])
             if on.size == 0:
-                if length > best[2]:
-                    best = (int(lane), length / 2 + 2.5, length, 0.0)
+                out.append((int(lane), 0.0, length, np.nan, np.nan))
                 continue
             order = on[np.argsort(st.pos[on])]
             fronts = st.pos[order]
             rears = fronts - self._length[order]
-            # gaps between consecutive vehicles in the lane, and before the first one
-            cand_lo = np.concatenate([[0.0], fronts])
-            cand_hi = np.concatenate([rears, [length]])
-            ahead_speed = np.concatenate([st.speed[order], [st.speed[order[0]]]])
-            g = cand_hi - cand_lo
-            j = int(np.argmax(g))
-            if g[j] > best[2]:
-                best = (int(lane), float(cand_lo[j] + g[j] / 2 + 2.5), float(g[j]), float(ahead_speed[j]))
-        return best
+            sp = st.speed[order]
+            lo = np.concatenate([[0.0], fronts])
+            hi = np.concatenate([rears, [length]])
+            v_behind = np.concatenate([[np.nan], sp])
+            v_ahead = np.concatenate([sp, [np.nan]])
+            for k in range(lo.size):
+                out.append((int(lane), float(lo[k]), float(hi[k]), float(v_behind[k]),
+                            float(v_ahead[k])))
+        out.sort(key=lambda g: g[2] - g[1], reverse=True)
+        return out
 
     # ----------------------------------------------------------------- per step
     def _fast(self, name: str):
@@ -439,6 +451,24 @@ class SumoBridge:
             if a is None or b is None:
                 continue
             out.append(Collision(self.t, a, b, c.colliderSpeed, c.victimSpeed, c.lane, c.pos, c.type))
+        if st.pending.any():
+            # an insertion SUMO gave up on (e.g. "slow lane ahead"): the driver waits again
+            known = set(self.sim.getPendingVehicles()) | set(self.v.getIDList())
+            for row in np.flatnonzero(st.pending):
+                vid = self.ids[row]
+                stuck = self.t - self._pending_since[row] > self.pending_timeout
+                if stuck and vid in known:
+                    try:  # SUMO keeps refusing it here: take it back and try another gap
+                        self.v.remove(vid, reason=self.api.constants.REMOVE_VAPORIZED)
+                    except self.api.TraCIException:
+                        pass
+                if vid not in known or stuck:
+                    self.row_of.pop(vid, None)
+                    self.ids[row] = None
+                    st.pending[row] = False
+                    st.lane[row] = -1
+                    self.failed_insertions[row] += 1
+                    self.departed_rows.append(int(row))
         for vid in self.sim.getArrivedIDList():
             # a dead-end network: the vehicle left; the engine re-inserts the driver
             row = self.row_of.pop(vid, None)

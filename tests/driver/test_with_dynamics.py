@@ -47,7 +47,7 @@ def test_alert_brings_full_braking_and_a_stop():
                     np.random.default_rng(0), L.max_acceleration(vp), b_max)
     st = L.init_state(1, 25.0, vp)
     decel, gap, states = [], np.array([120.0]), []
-    for k in range(200):
+    for k in range(400):
         # a stopped car 120 m ahead, alert at 2.0 s
         ped = m.step(k * DT, st.speed, st.accel, gap, np.zeros(1), np.array([True]))
         if k == 20:
@@ -60,6 +60,6 @@ def test_alert_brings_full_braking_and_a_stop():
             decel.append(-st.accel[0])
     assert min(decel[2:]) > 0.9 * b_max  # hard braking: close to the car's limit
     assert states[32] != EMERGENCY
-    assert st.speed[0] == 0.0
+    assert st.speed[0] < 1e-3  # stopped (after creeping up to s0 with anticipation)
     assert m.state[0] != EMERGENCY  # stopped: emergency over
-    assert gap[0] > 2.0
+    assert gap[0] > 1.9  # at s0 = 2 m, no contact
