@@ -56,7 +56,7 @@ def _md_to_html(text: str) -> str:
             continue
         if ln.startswith("#"):
             flush()
-            level = min(len(ln) - len(ln.lstrip("#")) + 1, 6)
+            level = min(len(ln) - len(ln.lstrip("#")), 6)
             out.append(f"<h{level}>{html.escape(ln.lstrip('#').strip())}</h{level}>")
         elif ln.startswith("```"):
             flush()

@@ -32,7 +32,8 @@ def test_local_cluster_equals_serial_and_reruns_skip(tmp_path):
     sw = parse_sweep(SWEEP)
     par = run_sweep(sw, tmp_path / "dask", scheduler="local", workers=2, progress=False)
     ser = run_sweep(sw, tmp_path / "serial", scheduler="serial", progress=False)
-    assert [r.status for r in par] == ["done"] * 4 and [r.status for r in ser] == ["done"] * 4
+    assert [r.status for r in par] == ["done"] * 4
+    assert [r.status for r in ser] == ["done"] * 4
     assert [r.key for r in par] == [r.key for r in ser]
     for a, b in zip(par, ser):
         _same_run(a.out_dir, b.out_dir)
@@ -60,8 +61,10 @@ def test_failed_run_is_reported_and_others_finish(tmp_path, ring_net):
              RunSpec("good", good, tmp_path / "runs" / "good-seed1")]
     recs = run_specs(specs, scheduler="serial", progress=False)
     assert [r.status for r in recs] == ["failed", "done"]
-    assert "ring.net.xml" in recs[0].error and not recs[0].ok
-    assert recs[1].ok and (tmp_path / "runs" / "good-seed1" / "metadata.json").is_file()
+    assert "ring.net.xml" in recs[0].error
+    assert not recs[0].ok
+    assert recs[1].ok
+    assert (tmp_path / "runs" / "good-seed1" / "metadata.json").is_file()
     # a finished run is skipped; a changed scenario in the same directory runs again
     assert run_spec(specs[1]).status == "skipped"
     changed = RunSpec("good", good.replace(duration=11.0), specs[1].out_dir)

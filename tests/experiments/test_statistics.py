@@ -18,12 +18,15 @@ def test_mean_ci_matches_scipy_t_interval():
     x = [3.0, 5.0, 4.0, 8.0]
     n, m, sd, lo, hi = mean_ci(x)
     ref = stats.t.interval(0.95, len(x) - 1, loc=np.mean(x), scale=stats.sem(x))
-    assert n == 4 and m == pytest.approx(5.0) and sd == pytest.approx(np.std(x, ddof=1))
+    assert n == 4
+    assert m == pytest.approx(5.0)
+    assert sd == pytest.approx(np.std(x, ddof=1))
     assert (lo, hi) == pytest.approx(ref)
 
 
 def test_mean_ci_one_value_and_nan():
-    assert mean_ci([2.0])[:2] == (1, 2.0) and math.isnan(mean_ci([2.0])[3])
+    assert mean_ci([2.0])[:2] == (1, 2.0)
+    assert math.isnan(mean_ci([2.0])[3])
     n, m, *_ = mean_ci([1.0, np.nan, 3.0])
     assert (n, m) == (2, 2.0)
     assert mean_ci([])[0] == 0
@@ -49,11 +52,13 @@ def test_run_table_uses_attribution_and_falls_back_without_it():
     t = run_table(col, warn, counts)
     assert t.loc["aggressive", "coll_distraction"] == 1
     assert t.loc["conservative", "coll_pile_up"] == 1
-    assert t.loc["normal", "warnings"] == 2 and t.loc["normal", "ratio"] == 0.5
+    assert t.loc["normal", "warnings"] == 2
+    assert t.loc["normal", "ratio"] == 0.5
     assert t.loc["total", "drivers"] == 6
     old = col.drop(columns=["at_fault_class", "cause"])
     t2 = run_table(old, pd.DataFrame(), counts)
-    assert t2.loc["normal", "coll_pile_up"] == 1 and t2.loc["aggressive", "coll_other"] == 1
+    assert t2.loc["normal", "coll_pile_up"] == 1
+    assert t2.loc["aggressive", "coll_other"] == 1
     assert t2.loc["total", "warnings"] == 0
 
 
@@ -105,6 +110,8 @@ def test_kinematics_stats_known_jerk():
 def test_warning_rates():
     w = pd.DataFrame({"outcome": ["false", "positive", "false", "collision"]})
     r = warning_rates(w, vehicles=10, sim_time=1800.0)
-    assert r["warnings"] == 4 and r["false_warnings"] == 2 and r["false_share"] == 0.5
+    assert r["warnings"] == 4
+    assert r["false_warnings"] == 2
+    assert r["false_share"] == 0.5
     assert r["false_per_vehicle_hour"] == pytest.approx(2 / 5)
     assert math.isnan(warning_rates(pd.DataFrame(), 10, 100.0)["false_share"])

@@ -26,8 +26,10 @@ def test_grid_times_runs_times_seeds_in_file_order(tmp_path):
     specs = build_specs(sw, tmp_path)
     assert len({s.out_dir for s in specs}) == 16
     last = specs[-1]
-    assert last.scenario.radio.per == 0.5 and last.scenario.fcw.algorithm == "camp"
-    assert last.scenario.driver.reaction_time == 1.0 and last.scenario.seed == 4
+    assert last.scenario.radio.per == 0.5
+    assert last.scenario.fcw.algorithm == "camp"
+    assert last.scenario.driver.reaction_time == 1.0
+    assert last.scenario.seed == 4
     assert last.out_dir == tmp_path / "runs" / "fast_per-0.5_algorithm-camp-seed4"
 
 
@@ -75,7 +77,8 @@ def test_load_sweep_file_base_relative_to_file(tmp_path):
     sw = load_sweep(tmp_path / "s.toml")
     assert sw.name == "s"
     specs = build_specs(sw, tmp_path / "out")
-    assert specs[0].scenario.name == "mine" and specs[0].scenario.duration == 12.0
+    assert specs[0].scenario.name == "mine"
+    assert specs[0].scenario.duration == 12.0
     with pytest.raises(ConfigError):
         load_sweep(tmp_path / "nope.toml")
     (tmp_path / "bad.toml").write_text("grid = [")
