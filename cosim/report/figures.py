@@ -66,6 +66,7 @@ def headway_density(hists: Mapping[str, ClassHistogram | None], path,
                 continue
             ax.plot(h.centers, h.density(c), color=CLASS_COLORS.get(c), label=c)
         ax.set_xlim(0, xmax)
+        ax.tick_params(labelbottom=True)
         ax.set_xlabel("time headway (s)")
         ax.set_ylabel("count density (1/s)")
         ax.grid(alpha=0.3)
