@@ -20,6 +20,9 @@ Choices made here:
   one worker per core, and :func:`run_spec` additionally holds a process-wide lock, so even a
   multi-threaded worker of an external cluster (``scheduler = "tcp://..."``) never runs two
   simulations in one process at once (it then runs them one after another).
+- Dask starts its worker processes with ``spawn``: a script that calls :func:`run_specs` with
+  the local cluster needs the usual ``if __name__ == "__main__":`` guard (the ``cosim`` command
+  has it).
 - Only a small :class:`RunRecord` (status, summary dict) travels back from a worker; the tables
   are read from the run directories afterwards (:func:`load_run`).
 """
