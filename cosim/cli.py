@@ -88,10 +88,10 @@ def build_parser() -> argparse.ArgumentParser:
 
 def _optional_commands(sub) -> None:
     """Sub-commands owned by other packages register themselves here."""
-    try:
-        from cosim.ngsim.cli import add_parser as add_ngsim
-    except ImportError:
-        return
+    from cosim.experiments.cli import add_parsers as add_experiments
+    from cosim.ngsim.cli import add_parser as add_ngsim
+
+    add_experiments(sub)
     add_ngsim(sub)
 
 

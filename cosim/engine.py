@@ -133,6 +133,9 @@ class Engine:
             self.fcw_eval = fcw.evaluator(sc.fcw)
             self.episodes = fcw.AlertEpisodes(n, sc.fcw.holdoff)
             self._fcw_every = max(1, int(round(sc.fcw.period / sc.step_length)))
+        from cosim.metrics.smoothness import Smoothness
+
+        self.smooth = Smoothness(n, sc.step_length) if self.needs_state_every_step else None
         self.warnings = metrics.WarningLog(sc.fcw.warning_rule)
         self.thw_hist = metrics.HeadwayHistogram()
         self.ttc_hist = metrics.TtcHistogram()
@@ -319,6 +322,17 @@ class Engine:
             else:
                 self.bridge.command(row, v_new)
 
+    def schedule_distraction(self, row: int, t_start: float, duration: float) -> None:
+        """Scripted eyes-off-road episode for ``row`` (dil), as a SimPy timed event."""
+        if self.sc.mode != "dil":
+            raise ValueError("schedule_distraction needs mode = 'dil' (cfm has no driver model)")
+
+        def episode(env):
+            yield env.timeout(t_start - env.now)
+            self.driver.distract(np.array([row]), env.now, duration)
+
+        self.env.process(episode(self.env))
+
     def _trace(self) -> None:
         r = self.trace_rows
         st = self.bridge.state
@@ -362,6 +376,8 @@ class Engine:
         ttc_true[~on] = np.nan
         self._ttc_now = ttc_true
         self._thw_ring[k % self._thw_lag] = thw
+        if self.smooth is not None:
+            self.smooth.add(a, on, self.pop.cls)
         if k % self._thw_every == 0:
             m = on & np.isfinite(thw)
             self.thw_hist.add(thw[m], self.pop.cls[m])
@@ -389,7 +405,7 @@ class Engine:
         rng_ = np.hypot(rx - st.x[hosts], ry - st.y[hosts])
         with np.errstate(invalid="ignore"):
             alert_h = self.fcw_eval(rng_, v[hosts], a[hosts], est.speed, est.accel)
-        alert_h &= est.valid
+        alert_h &= est.valid & (v[hosts] >= self.sc.fcw.min_speed)
         alert = np.zeros(self.pop.n, bool)
         alert[hosts] = alert_h
         new = self.episodes.update(self.t, alert)
@@ -427,6 +443,8 @@ class Engine:
         if getattr(self, "fcw_on", False):
             self.radio.reset_rows(rows)
             self.episodes.reset(rows)
+        if getattr(self, "smooth", None) is not None:
+            self.smooth.reset(rows)
         if self.sc.mode != "dil":
             return
         if speed is None:
@@ -438,7 +456,10 @@ class Engine:
 
     @property
     def needs_state_every_step(self) -> bool:
-        return self.sc.mode == "dil" or getattr(self.sc.fcw, "algorithm", "none") != "none"
+        """dil, FCW and the kinematics statistics need every step; plain cfm does not."""
+        sc = self.sc
+        return (sc.mode == "dil" or sc.fcw.algorithm != "none" or sc.output.kinematics
+                or self.trace_rows.size > 0)
 
     # ------------------------------------------------------------------ outputs
     def _results(self, wall: float, error: BaseException | None) -> Results:
@@ -490,6 +511,8 @@ class Engine:
         }
         if self.radio is not None:
             summary["radio"] = self.radio.metrics()
+        if self.smooth is not None:
+            summary["kinematics"] = self.smooth.to_dict()
         meta = self._metadata(wall, complete=error is None,
                               status="complete" if error is None else f"failed: {error!r}")
         res = Results(sc, collisions, vehicles, summary, meta, warnings=warnings,

@@ -105,6 +105,9 @@ class OutputParams:
     """a progress bar in simulated time on stderr"""
     headway_every: float = 0.5
     """s, time headway of every vehicle sampled into the histograms this often"""
+    kinematics: bool = False
+    """acceleration and jerk statistics (summary "kinematics"); always on in dil mode and with
+    FCW; in plain cfm mode it makes cosim read SUMO every step (slower)"""
 
     def __post_init__(self) -> None:
         check_range("headway_every", self.headway_every, 0.01, 3600.0)
@@ -120,7 +123,7 @@ class Scenario:
     """s, MODEL.md section 2: 90 simulated minutes"""
     step_length: float = 0.1
     """s, SUMO step and driver/dynamics update"""
-    mode: Literal["dil", "cfm"] = "cfm"
+    mode: Literal["dil", "cfm"] = "dil"
     network: NetworkParams = field(default_factory=NetworkParams)
     fleet: FleetParams = field(default_factory=FleetParams)
     population: PopulationParams = field(default_factory=PopulationParams)

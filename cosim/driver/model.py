@@ -211,6 +211,15 @@ class DriverModel:
         if self.params.alert_ends_distraction:
             self._attention.end_episode(rows, t)
 
+    def distract(self, rows: np.ndarray, t: float, duration: float) -> None:
+        """Force an eyes-off-road episode on ``rows`` from ``t`` for ``duration`` s (scripted
+        scenarios); the episodic process resumes afterwards with an attentive period."""
+        rows = np.asarray(rows, dtype=np.intp).reshape(-1)
+        att = self._attention
+        att.update(t)  # start everyone first, so the forced episode is not overwritten
+        att.distracted[rows] = True
+        att.phase_end[rows] = t + float(duration)
+
     def reset_rows(self, rows: np.ndarray, speed: np.ndarray | float = 0.0) -> None:
         """Fresh driver state for ``rows`` (re-inserted after a crash) at ``speed`` (m/s)."""
         rows = np.asarray(rows)

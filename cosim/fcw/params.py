@@ -249,6 +249,10 @@ class FcwParams:
     """s: FCW evaluation period (MODEL.md 6: the threat zone is surveyed every 0.1 s)"""
     holdoff: float = 2.0
     """s: the alert must stay off this long before a new warning is counted"""
+    min_speed: float = 2.78
+    """m/s: no alert while the host is slower (10 km/h, the activation speed of production FCW
+    systems; ISO 15623 lets systems stay silent at low speed). Without it a car standing at s0
+    behind a stopped car is warned again and again (NHTSA: miss distance 2 m <= 2 m threshold)"""
     camp: CampParams = field(default_factory=CampParams)
     camp_alt: CampAltParams = field(default_factory=CampAltParams)
     nhtsa: NhtsaLevelsParams = field(default_factory=NhtsaLevelsParams)
@@ -261,6 +265,7 @@ class FcwParams:
     warning_rule: WarningRuleParams = field(default_factory=WarningRuleParams)
 
     def __post_init__(self) -> None:
+        check_range("min_speed", self.min_speed, 0.0, 70.0)
         from cosim.fcw import registry  # lazy: the registry imports this module
 
         known = registry.names()

@@ -112,27 +112,33 @@ class Aftermath:
             self._next = t  # someone is waiting for a gap: look again next step
         return due, np.asarray(back, dtype=np.int64)
 
+    def secure_gap(self, row: int, v: float, v_leader: float) -> float:
+        """m, the gap SUMO's IDM insertion check asks of driver ``row`` at speed ``v`` behind a
+        leader at ``v_leader``: s0 + v*tau + v*(v - v_leader)/(2*sqrt(a*b)), plus 1 m margin."""
+        d = self.bridge.types[row]
+        closing = max(0.0, v * (v - v_leader) / (2.0 * np.sqrt(d.accel * d.decel)))
+        return d.min_gap + v * d.tau + closing + 1.0
+
     def _spot(self, row: int, gaps) -> tuple[int, float, float] | None:
-        """Where and how fast to re-insert ``row``: the largest gap that passes SUMO's insertion
-        checks with margin. The vehicle enters at the speed of the vehicle behind (so that one is
-        not closing on it), ``follow_time`` s of that speed ahead of it (at least half the
-        ``reinsert_gap``), and only if the space left in front covers its stopping-distance
-        difference to the vehicle ahead (comfortable 2 m/s^2) plus 1 s of travel."""
+        """Where and how fast to re-insert ``row``: in the largest gap that passes SUMO's
+        insertion checks for both the vehicle and its new follower (IDM secure gaps), at the
+        speed of the vehicle ahead (or behind), lowered step by step until both fit."""
+        st = self.bridge.state
         length = float(self.bridge._length[row])
-        for lane, lo, hi, v_behind, v_ahead in gaps:
-            gap = hi - lo
-            if gap < self.reinsert_gap:
+        for lane, lo, hi, behind, ahead in gaps:
+            if hi - lo < self.reinsert_gap:
                 return None  # sorted: no later gap is larger
-            if np.isnan(v_behind):
-                v = 0.0 if np.isnan(v_ahead) else v_ahead
-            else:
-                v = v_behind
-            v_a = v if np.isnan(v_ahead) else v_ahead
-            back_space = max(self.reinsert_gap / 2, 2.0 * v) if not np.isnan(v_behind) else 1.0
-            front = lo + back_space + length
-            need = 2.0 + v * 1.0 + max(0.0, v * v - v_a * v_a) / (2 * 2.0)
-            if hi - front >= need and front <= float(self.bridge.lanes.length[lane]):
-                return lane, front, v
+            v_a = float(st.speed[ahead]) if ahead >= 0 else np.nan
+            v_b = float(st.speed[behind]) if behind >= 0 else np.nan
+            v = np.nanmin([v_a, v_b]) if not (np.isnan(v_a) and np.isnan(v_b)) else 0.0
+            for factor in (1.0, 0.75, 0.5, 0.25, 0.0):
+                u = v * factor
+                back = self.secure_gap(behind, v_b, u) if behind >= 0 else 1.0
+                front = self.secure_gap(row, u, v_a) if ahead >= 0 else 1.0
+                if back + length + front <= hi - lo:
+                    pos = lo + back + length
+                    if pos <= float(self.bridge.lanes.length[lane]):
+                        return lane, pos, u
         return None
 
     @property

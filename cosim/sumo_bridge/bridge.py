@@ -308,11 +308,11 @@ class SumoBridge:
             st.leader_speed[row] = np.nan
 
     def free_gaps(self) -> list[tuple[int, float, float, float, float]]:
-        """Free gaps within lanes, largest first: (lane, back m, front m, v_behind, v_ahead).
+        """Free gaps within lanes, largest first: (lane, back m, front m, row behind, row ahead).
 
         ``back`` is the front bumper of the vehicle behind (or the lane start), ``front`` the
-        rear bumper of the vehicle ahead (or the lane end); the speeds are those vehicles'
-        (NaN where the gap is open at a lane end). Wrecks, pending insertions and active
+        rear bumper of the vehicle ahead (or the lane end); rows are -1 where the gap is open
+        at a lane end. Wrecks, pending insertions and active
         vehicles all bound gaps. Used to re-insert crashed drivers.
         """
         st = self.state
@@ -327,14 +327,12 @@ class SumoBridge:
             order = on[np.argsort(st.pos[on])]
             fronts = st.pos[order]
             rears = fronts - self._length[order]
-            sp = st.speed[order]
             lo = np.concatenate([[0.0], fronts])
             hi = np.concatenate([rears, [length]])
-            v_behind = np.concatenate([[np.nan], sp])
-            v_ahead = np.concatenate([sp, [np.nan]])
+            behind = np.concatenate([[-1], order])
+            ahead = np.concatenate([order, [-1]])
             for k in range(lo.size):
-                out.append((int(lane), float(lo[k]), float(hi[k]), float(v_behind[k]),
-                            float(v_ahead[k])))
+                out.append((int(lane), float(lo[k]), float(hi[k]), int(behind[k]), int(ahead[k])))
         out.sort(key=lambda g: g[2] - g[1], reverse=True)
         return out
 

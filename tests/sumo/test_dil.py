@@ -1,0 +1,104 @@
+"""Driver in the loop on the real SUMO: scripted conflicts, FCW reaction, 30-minute ring runs."""
+
+import numpy as np
+import pytest
+
+from cosim.engine import Engine, run
+from cosim.metrics import CAUSES
+from cosim.scenario import load_scenario, scenario_from_dict
+
+pytestmark = pytest.mark.sumo
+
+T_BRAKE = 20.0  # s, the scripted leader brakes hard (7 m/s^2) from 15 m/s to a stop
+
+
+def lead_speed(t):
+    return 15.0 if t < T_BRAKE else max(0.0, 15.0 - 7.0 * (t - T_BRAKE))
+
+
+def two_cars(fcw):
+    """Follower (row 0) 55 m behind a leader (row 1) on one lane, both at 15 m/s; the follower
+    looks away from 19.5 s for 6 s; the leader brakes hard at 20 s."""
+    sc = scenario_from_dict({
+        "mode": "dil", "duration": 32.0, "fcw": fcw, "fleet": {"vehicles": 2},
+        "network": {"lane_change": False}, "population": {"exact_counts": [0, 2, 0]},
+        "driver": {"distracted_fraction": 0.0}, "radio": {"per": 0.0}})
+    e = Engine(sc, progress=False, placement=[("e0_0", 100.0, 15.0), ("e0_0", 160.0, 15.0)],
+               trace_rows=[0, 1])
+    e.script(1, lead_speed)
+    e.schedule_distraction(0, 19.5, 6.0)
+    return e.run()
+
+
+def test_inattentive_follower_crashes_without_fcw():
+    res = two_cars("none")
+    assert len(res.collisions) == 1
+    c = res.collisions.iloc[0]
+    assert (c["collider"], c["victim"]) == (0, 1)
+    assert c["cause"] == "distraction" and bool(c["collider_distracted"])
+    assert T_BRAKE < c["time"] < T_BRAKE + 5.5
+    assert len(res.warnings) == 0
+
+
+def test_nhtsa_early_warns_and_follower_brakes_fully_13s_later():
+    res = two_cars("nhtsa-early")
+    assert len(res.collisions) == 0
+    w = res.warnings
+    assert len(w) >= 1
+    t_w = float(w["time"].iloc[0])
+    assert T_BRAKE <= t_w <= T_BRAKE + 0.5  # the first BSMs of the braking leader trigger it
+    tr = res.traces[res.traces["row"] == 0].set_index("time")
+    before = tr.loc[tr.index < t_w + 1.3 - 1e-6]
+    after = tr.loc[(tr.index >= t_w + 1.3 - 1e-6) & (tr.index < t_w + 2.3)]
+    assert (before.loc[before.index > t_w, "pedal"] > -1.0).all()  # not before the reaction
+    assert np.isclose(after["pedal"].iloc[0], -1.0)  # full brake exactly 1.3 s after the alert
+    assert (after["state"] == 2).all()  # emergency state
+    assert tr["gap"].min() > 2.0
+
+
+@pytest.fixture(scope="module")
+def dil_attentive():
+    sc = load_scenario(overrides={"mode": "dil", "duration": 1800.0,
+                                  "driver.distracted_fraction": 0.0})
+    return run(sc)
+
+
+@pytest.fixture(scope="module")
+def cfm_same_population():
+    sc = load_scenario(overrides={"mode": "cfm", "duration": 1800.0, "output.kinematics": True})
+    return run(sc)
+
+
+def test_dil_attentive_30_minutes(dil_attentive, cfm_same_population):
+    res = dil_attentive
+    s = res.summary
+    assert s["simulated_time_s"] == pytest.approx(1800.0)
+    # time headway ordered by class, as the population's tau
+    from cosim.metrics import HeadwayHistogram
+
+    h = HeadwayHistogram.from_dict(s["headway_histogram"])
+    med = [h.median(c) for c in ("aggressive", "normal", "conservative")]
+    assert med[0] < med[1] < med[2], med
+    # smoother than SUMO's IDM: lower RMS jerk (same population, same seed)
+    dil_j = s["kinematics"]["all"]["rms_jerk"]
+    cfm_j = cfm_same_population.summary["kinematics"]["all"]["rms_jerk"]
+    assert dil_j < cfm_j, (dil_j, cfm_j)
+    # every collision (if any) comes with a documented cause
+    assert set(res.collisions["cause"]) <= set(CAUSES)
+    assert len(res.collisions) <= 3  # attentive drivers keeping their headway rarely crash
+    assert set(res.vehicles["class"].astype(str)) == {"aggressive", "normal", "conservative"}
+
+
+def test_dil_with_3_percent_distraction_crashes_are_attributed():
+    sc = load_scenario(overrides={"mode": "dil", "duration": 1800.0})
+    res = run(sc)
+    c = res.collisions
+    assert len(c) > 0
+    assert c["cause"].notna().all() and c["at_fault_class"].notna().all()
+    assert "distraction" in set(c["cause"])
+    assert set(c["cause"]) <= {*CAUSES, "other"}
+    by_class = res.summary["collisions_by_class"]
+    assert sum(by_class.values()) == len(c)
+    # the fleet stays whole: on the road, waiting for SUMO's insertion or for a free gap
+    s = res.summary
+    assert s["active_at_end"] + s["pending_insertion_at_end"] + s["waiting_for_reinsertion"] == 150
