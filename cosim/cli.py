@@ -76,6 +76,8 @@ def _print_summary(s: dict[str, Any], out: str) -> None:
 
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="cosim", description=__doc__)
+    parser.add_argument("--plugin", action="append", default=[], metavar="FILE.py|MODULE",
+                        help="import this first (e.g. a module that registers an FCW algorithm)")
     sub = parser.add_subparsers(dest="command", required=True)
     p = sub.add_parser("run", help="run one scenario")
     _add_run_options(p)
@@ -95,10 +97,33 @@ def _optional_commands(sub) -> None:
     add_ngsim(sub)
 
 
+def load_plugin(name: str) -> None:
+    """Import a plugin by file path or module name (it may register FCW algorithms)."""
+    import importlib
+    import importlib.util
+    from pathlib import Path
+
+    path = Path(name)
+    if name.endswith(".py"):
+        if not path.is_file():
+            raise ConfigError("--plugin", name, "no such file")
+        spec = importlib.util.spec_from_file_location(path.stem, path)
+        module = importlib.util.module_from_spec(spec)
+        sys.modules[path.stem] = module
+        spec.loader.exec_module(module)
+    else:
+        try:
+            importlib.import_module(name)
+        except ImportError as err:
+            raise ConfigError("--plugin", name, f"cannot be imported ({err})") from None
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
     try:
+        for plugin in args.plugin:
+            load_plugin(plugin)
         return int(args.func(args) or 0)
     except ConfigError as err:
         print(f"cosim: error: {err}", file=sys.stderr)

@@ -105,6 +105,8 @@ class Engine:
             rng=self.rng["routes"],
         )
         self.speed_limit = network_speed_limit(self.bridge)
+        # the pose (x, y, heading, curvature) feeds only the radio
+        self.bridge.need_pose = scenario.fcw.algorithm != "none"
         self.pop: Population = sample_population(
             n, scenario.population, self.speed_limit, self.rng["population"])
         cp = scenario.collisions
@@ -141,7 +143,7 @@ class Engine:
         self.ttc_hist = metrics.TtcHistogram()
         self._thw_every = max(1, int(round(sc.output.headway_every / sc.step_length)))
         # time headway of every row over the last few seconds (collision attribution)
-        self._thw_lag = max(1, int(round(2.0 / sc.step_length)))
+        self._thw_lag = max(1, int(round(2.0 / sc.output.headway_every)))
         self._thw_ring = np.full((self._thw_lag, n), np.nan)
         self._ttc_now = np.full(n, np.nan)
 
@@ -189,7 +191,9 @@ class Engine:
             c = ev.collision
             i, j = c.collider, c.victim
             lc_age = self.t - st.last_lane_change[j]
-            thw_before = self._thw_ring[(self.steps_done - 1) % self._thw_lag, i]
+            # the oldest sample in the ring: about 2 s before the crash
+            k_now = (self.steps_done - 1) // self._thw_every
+            thw_before = self._thw_ring[(k_now + 1) % self._thw_lag, i]
             rows += [i, j]
             self.crash_rows.append({
                 "collider_distracted": bool(
@@ -370,15 +374,19 @@ class Engine:
         st = self.bridge.state
         v, a = self._own_motion()
         on = st.active & ~st.wrecked
+        if self.smooth is not None:
+            self.smooth.add(a, on, self.pop.cls)
+        sample = k % self._thw_every == 0
+        if not (sample or self.fcw_on or self.warnings.n_open):
+            return  # nothing below needs this step
         thw = time_headway(st.gap, v)
         ttc_true = ttc(st.gap, v, st.leader_speed)
         thw[~on] = np.nan
         ttc_true[~on] = np.nan
         self._ttc_now = ttc_true
-        self._thw_ring[k % self._thw_lag] = thw
-        if self.smooth is not None:
-            self.smooth.add(a, on, self.pop.cls)
-        if k % self._thw_every == 0:
+        if sample:
+            # headway history for attribution ("2 s before the crash"), at the sampling rate
+            self._thw_ring[(k // self._thw_every) % self._thw_lag] = thw
             m = on & np.isfinite(thw)
             self.thw_hist.add(thw[m], self.pop.cls[m])
             m = on & np.isfinite(ttc_true)
@@ -412,8 +420,9 @@ class Engine:
         if self.sc.mode == "dil" and alert.any():
             # every alert (not only a new warning episode) calls the driver's emergency state
             self.driver.alert(np.flatnonzero(alert), self.t)
-        self.radio.record_tracking_error(self.t, hosts, targets, st.x[targets], st.y[targets],
-                                         v[targets], est=est)
+        if k % (10 * self._fcw_every) == 0:  # tracking error sampled once a second
+            self.radio.record_tracking_error(self.t, hosts, targets, st.x[targets],
+                                             st.y[targets], v[targets], est=est)
         rows = np.flatnonzero(new)
         if rows.size == 0:
             return

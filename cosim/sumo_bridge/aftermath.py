@@ -53,6 +53,8 @@ class Aftermath:
         self.clear_at = np.full(n, np.inf)
         self.reinsert_at = np.full(n, np.inf)
         self._next = np.inf  # s, the next time update() has work
+        self._next_try = -np.inf  # s, next look for a free gap
+        self.retry_every = 0.5  # s between looks for a gap while drivers wait
 
     def on_collisions(self, collisions: list[Collision], t: float) -> list[CrashEvent]:
         """Register the step's collisions; return the new crashes."""
@@ -95,7 +97,8 @@ class Aftermath:
         self.bridge.departed_rows.clear()
         back = []
         waiting = np.flatnonzero(self.reinsert_at <= t + 1e-9)
-        if waiting.size:
+        if waiting.size and t + 1e-9 >= self._next_try:
+            self._next_try = t + self.retry_every
             gaps = self.bridge.free_gaps()
             for r in waiting:
                 spot = self._spot(int(r), gaps)
@@ -112,33 +115,35 @@ class Aftermath:
             self._next = t  # someone is waiting for a gap: look again next step
         return due, np.asarray(back, dtype=np.int64)
 
-    def secure_gap(self, row: int, v: float, v_leader: float) -> float:
-        """m, the gap SUMO's IDM insertion check asks of driver ``row`` at speed ``v`` behind a
-        leader at ``v_leader``: s0 + v*tau + v*(v - v_leader)/(2*sqrt(a*b)), plus 1 m margin."""
+    def secure_gap(self, row: int, v: float, leader: int, v_leader: float) -> float:
+        """m, the gap SUMO's insertion check asks of driver ``row`` at speed ``v`` behind
+        ``leader`` at ``v_leader``: its brake gap v*tau + v^2/(2 b) minus the leader's
+        v_l^2/(2 b_l), plus its minGap (SUMO's MSCFModel::getSecureGap), plus 1 m margin."""
         d = self.bridge.types[row]
-        closing = max(0.0, v * (v - v_leader) / (2.0 * np.sqrt(d.accel * d.decel)))
-        return d.min_gap + v * d.tau + closing + 1.0
+        b_l = self.bridge.types[leader].decel if leader >= 0 else d.decel
+        brake = v * d.tau + v * v / (2.0 * d.decel) - v_leader * v_leader / (2.0 * b_l)
+        return max(0.0, brake) + d.min_gap + 1.0
 
     def _spot(self, row: int, gaps) -> tuple[int, float, float] | None:
-        """Where and how fast to re-insert ``row``: in the largest gap that passes SUMO's
-        insertion checks for both the vehicle and its new follower (IDM secure gaps), at the
-        speed of the vehicle ahead (or behind), lowered step by step until both fit."""
+        """Where and how fast to re-insert ``row``: in the largest gap whose space passes SUMO's
+        insertion checks for both the vehicle and its new follower (secure gaps), at a speed
+        between the speeds of the vehicles behind and ahead (the fastest that fits)."""
         st = self.bridge.state
         length = float(self.bridge._length[row])
         for lane, lo, hi, behind, ahead in gaps:
             if hi - lo < self.reinsert_gap:
                 return None  # sorted: no later gap is larger
-            v_a = float(st.speed[ahead]) if ahead >= 0 else np.nan
-            v_b = float(st.speed[behind]) if behind >= 0 else np.nan
-            v = np.nanmin([v_a, v_b]) if not (np.isnan(v_a) and np.isnan(v_b)) else 0.0
-            for factor in (1.0, 0.75, 0.5, 0.25, 0.0):
-                u = v * factor
-                back = self.secure_gap(behind, v_b, u) if behind >= 0 else 1.0
-                front = self.secure_gap(row, u, v_a) if ahead >= 0 else 1.0
+            v_a = float(st.speed[ahead]) if ahead >= 0 else None
+            v_b = float(st.speed[behind]) if behind >= 0 else None
+            known = [v for v in (v_a, v_b) if v is not None]
+            lo_v, hi_v = (min(known), max(known)) if known else (0.0, 0.0)
+            for u in np.linspace(hi_v, lo_v, 5):
+                back = self.secure_gap(behind, v_b, row, u) if behind >= 0 else 1.0
+                front = self.secure_gap(row, u, ahead, v_a) if ahead >= 0 else 1.0
                 if back + length + front <= hi - lo:
-                    pos = lo + back + length
+                    pos = lo + back + length + 0.5 * (hi - lo - back - length - front)
                     if pos <= float(self.bridge.lanes.length[lane]):
-                        return lane, pos, u
+                        return lane, pos, float(u)
         return None
 
     @property

@@ -158,8 +158,11 @@ class SumoBridge:
         self._lane_ids = list(self.lanes.ids)
         edge_code = {e: i for i, e in enumerate(dict.fromkeys(self.lanes.edge))}
         self._lane_edge = np.array([edge_code[e] for e in self.lanes.edge])
+        self.need_pose = True  # the engine turns the pose off when nothing uses it
         self.override_rows: set[int] = set()  # rows scripted in cfm mode (speed mode 32)
-        self.departed_rows: list[int] = []
+        self._sent = np.full(n, np.nan)  # last speed commanded per row
+        self._fresh = np.ones(n, bool)  # a new vehicle: command it whatever was sent before
+        self.departed_rows: list[int] = []  # rows whose vehicle reached the end of its route
         self.failed_insertions = np.zeros(n, np.int64)  # per row, insertions SUMO refused
         self._pending_since = np.full(n, np.inf)
         self.pending_timeout = 1.0  # s a vehicle may wait for SUMO's insertion before a retry  # rows whose vehicle reached the end of its route
@@ -234,7 +237,6 @@ class SumoBridge:
         # SUMO refuses a departure speed above the driver's desired speed on that lane
         factor = self.types[row].speed_factor if self.types else 1.0
         speed = min(float(speed), float(self.lanes.speed[lane]) * factor)
-        speed *= 0.5 ** min(int(self.failed_insertions[row]), 10)  # slower after a refusal
         self.generation[row] += 1
         vid = f"d{row}" if self.generation[row] == 1 else f"d{row}.{self.generation[row] - 1}"
         edge = self.lanes.edge[lane]
@@ -250,6 +252,7 @@ class SumoBridge:
         self.v.setLaneChangeMode(vid, LANE_CHANGE_ON if self.lane_change else LANE_CHANGE_STRATEGIC_ONLY)
         self.ids[row] = vid
         self.row_of[vid] = row
+        self._fresh[row] = True
         st = self.state
         st.active[row] = False
         st.pending[row] = True  # on the network after the next step, if SUMO can insert it
@@ -382,8 +385,9 @@ class SumoBridge:
         else:
             st.accel[rows] = (st.speed[rows] - self._prev_speed[rows]) / self.dt
         self._prev_speed[rows] = st.speed[rows]
-        st.x[rows], st.y[rows], st.heading[rows], st.curvature[rows] = self.lanes.pose(
-            lanes, pos, self._length[rows])
+        if self.need_pose:  # x, y, heading, curvature: only the radio uses them
+            st.x[rows], st.y[rows], st.heading[rows], st.curvature[rows] = self.lanes.pose(
+                lanes, pos, self._length[rows])
         row_of = self.row_of
         # leaders: the next vehicle in the same lane; the lane's front-most asks SUMO
         leader = np.full(rows.size, -1, np.int64)
@@ -414,11 +418,14 @@ class SumoBridge:
         st = self.state
         set_speed = self._set_speed
         ids = self.ids
-        act = np.flatnonzero(st.active)
         speed = np.where(st.wrecked, 0.0, speed)  # wrecks stay put
+        # SUMO keeps a commanded speed until the next command: send only what changed
+        act = np.flatnonzero(st.active & ((speed != self._sent) | self._fresh))
         for r, v in zip(act.tolist(), speed[act].tolist()):
             set_speed(ids[r], v)
-        st.speed[act] = speed[act]
+        self._sent[act] = speed[act]
+        self._fresh[act] = False
+        st.speed[st.active] = speed[st.active]
 
     def command(self, row: int, speed: float) -> None:
         """Command one vehicle's speed (a scripted vehicle in cfm mode)."""
