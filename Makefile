@@ -13,6 +13,7 @@ $(BIN)/python:
 
 $(STAMP): $(BIN)/python pyproject.toml
 	$(BIN)/python -m pip install --quiet -e '.[test]'
+	command -v Xvfb >/dev/null || (apt-get update -qq && apt-get install -y -qq xvfb >/dev/null) || echo 'make: could not install Xvfb (sumo-gui tests need it)'
 	touch $(STAMP)
 
 install: $(STAMP)
