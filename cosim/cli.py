@@ -88,13 +88,40 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+def cmd_plot(args: argparse.Namespace) -> int:
+    """``cosim plot kinematics``: one driver in free flow, following and emergency braking,
+    driver in the loop against pure CFM with the same parameters (speed, acceleration, pedal)."""
+    from pathlib import Path
+
+    from cosim.experiments.kinematics import kinematic_responses
+    from cosim.report.figures import kinematic_response
+    from cosim.scenario import load_scenario
+
+    sc = load_scenario(args.scenario, overrides_from_args(args))
+    out = Path(args.out)
+    traces = kinematic_responses(sc, out / "traces", force=args.force)
+    png = out / "kinematic_response.png"
+    kinematic_response(traces, png)
+    traces.to_csv(out / "kinematic_response.csv", index=False)
+    print(f"wrote {png} and {out / 'kinematic_response.csv'}")
+    return 0
+
+
 def _optional_commands(sub) -> None:
     """Sub-commands owned by other packages register themselves here."""
+    p = sub.add_parser("plot", help="figures: 'kinematics' = one driver, dil against cfm")
+    p.add_argument("what", choices=["kinematics"])
+    _add_run_options(p)
+    p.add_argument("--out", default="runs/kinematics", help="output directory")
+    p.add_argument("--force", action="store_true", help="recompute cached traces")
+    p.set_defaults(func=cmd_plot)
     from cosim.experiments.cli import add_parsers as add_experiments
+    from cosim.gui.cli import add_parsers as add_gui
     from cosim.ngsim.cli import add_parser as add_ngsim
 
     add_experiments(sub)
     add_ngsim(sub)
+    add_gui(sub)  # after "run": it adds --gui / --realtime to it
 
 
 def load_plugin(name: str) -> None:

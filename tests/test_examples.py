@@ -8,8 +8,6 @@ from cosim.cli import main
 from cosim.fcw import registry
 
 
-
-
 @pytest.mark.sumo
 def test_user_fcw_plugin_runs(tmp_path):
     ex = __import__("pathlib").Path(__file__).resolve().parent.parent / "examples" / "ttc_fcw.py"

@@ -18,6 +18,7 @@ bumper-to-bumper gap; lane position stays the front bumper's, as in SUMO.
 
 from __future__ import annotations
 
+import contextlib
 import math
 import os
 from dataclasses import dataclass
@@ -214,10 +215,9 @@ class SumoBridge:
 
     def close(self) -> None:
         if self._started:
-            try:
+            # closing a dead simulation must not mask the error that killed it
+            with contextlib.suppress(Exception):
                 self.api.close()
-            except Exception:  # noqa: BLE001 - closing a dead simulation must not mask the cause
-                pass
             self._started = False
 
     # ----------------------------------------------------------------- fleet
@@ -463,10 +463,9 @@ class SumoBridge:
                 vid = self.ids[row]
                 stuck = self.t - self._pending_since[row] > self.pending_timeout
                 if stuck and vid in known:
-                    try:  # SUMO keeps refusing it here: take it back and try another gap
+                    # SUMO keeps refusing it here: take it back and try another gap
+                    with contextlib.suppress(self.api.TraCIException):
                         self.v.remove(vid, reason=self.api.constants.REMOVE_VAPORIZED)
-                    except self.api.TraCIException:
-                        pass
                 if vid not in known or stuck:
                     self.row_of.pop(vid, None)
                     self.ids[row] = None

@@ -66,8 +66,10 @@ def read_png(path) -> np.ndarray:
 
 
 def scenario():
-    return load_scenario(overrides={"mode": "dil", "duration": T + 0.3, "fcw.algorithm": "camp",
-                                    "output.progress": False})
+    # Knipling warns (112 warnings) and still lets crashes happen (13 in these 60 s): the
+    # equality test below then covers collisions, their aftermath and warnings alike
+    return load_scenario(overrides={"mode": "dil", "duration": T + 0.3,
+                                    "fcw.algorithm": "knipling", "output.progress": False})
 
 
 @pytest.fixture(scope="module")
@@ -108,6 +110,7 @@ def test_snapshot_is_a_picture_of_the_ring(gui_run):
 def test_gui_run_equals_libsumo_run(gui_run):
     _, g, _ = gui_run
     ref = Engine(scenario(), progress=False).run()
+    assert len(ref.collisions) > 0 and len(ref.warnings) > 0
     pd.testing.assert_frame_equal(ref.collisions, g.collisions)
     pd.testing.assert_frame_equal(ref.warnings, g.warnings)
     pd.testing.assert_frame_equal(ref.vehicles, g.vehicles)
