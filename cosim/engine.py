@@ -106,7 +106,7 @@ class Engine:
         )
         self.speed_limit = network_speed_limit(self.bridge)
         # the pose (x, y, heading, curvature) feeds only the radio
-        self.bridge.need_pose = scenario.fcw.algorithm != "none"
+        self.bridge.need_pose = scenario.fcw.algorithm != "none" or scenario.radio.always_on
         self.pop: Population = sample_population(
             n, scenario.population, self.speed_limit, self.rng["population"])
         cp = scenario.collisions
@@ -127,8 +127,9 @@ class Engine:
         sc = self.sc
         n = self.pop.n
         self.fcw_on = sc.fcw.algorithm != "none"
+        self.radio_on = self.fcw_on or sc.radio.always_on
         self.radio = None
-        if self.fcw_on:
+        if self.radio_on:
             self.radio = Radio(self.env, sc.radio, n, self.rng["radio"],
                                length=float(sc.vehicle.length), width=float(sc.vehicle.width),
                                step=sc.step_length)
@@ -392,7 +393,7 @@ class Engine:
             m = on & np.isfinite(ttc_true)
             self.ttc_hist.add(ttc_true[m], self.pop.cls[m])
         self.warnings.update(self.t, ttc_true, self._collided_now)
-        if not self.fcw_on:
+        if not self.radio_on:
             return
         from cosim.dynamics import yaw_rate
 
@@ -401,6 +402,11 @@ class Engine:
         if k % self._fcw_every:
             return
         hosts = np.flatnonzero(on & (st.leader >= 0))
+        if not self.fcw_on:  # radio only: score the tracks once a second
+            if k % (10 * self._fcw_every) == 0 and hosts.size:
+                tg = st.leader[hosts]
+                self.radio.record_tracking_error(self.t, hosts, tg, st.x[tg], st.y[tg], v[tg])
+            return
         if hosts.size == 0:
             self.episodes.update(self.t, np.zeros(self.pop.n, bool))
             return
@@ -449,8 +455,9 @@ class Engine:
 
     def _reset_rows(self, rows: np.ndarray, speed: np.ndarray | None = None) -> None:
         """Fresh driver, vehicle, radio and FCW state for drivers re-inserted after a crash."""
-        if getattr(self, "fcw_on", False):
+        if getattr(self, "radio", None) is not None:
             self.radio.reset_rows(rows)
+        if getattr(self, "fcw_on", False):
             self.episodes.reset(rows)
         if getattr(self, "smooth", None) is not None:
             self.smooth.reset(rows)
@@ -468,7 +475,7 @@ class Engine:
         """dil, FCW and the kinematics statistics need every step; plain cfm does not."""
         sc = self.sc
         return (sc.mode == "dil" or sc.fcw.algorithm != "none" or sc.output.kinematics
-                or self.trace_rows.size > 0)
+                or sc.radio.always_on or self.trace_rows.size > 0)
 
     # ------------------------------------------------------------------ outputs
     def _results(self, wall: float, error: BaseException | None) -> Results:

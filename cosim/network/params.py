@@ -16,6 +16,9 @@ from cosim.config import check, check_range
 class RadioParams:
     """V2V broadcast, loss, range and tracking parameters (MODEL.md section 6). SI units."""
 
+    always_on: bool = False
+    """run the radio (and report its metrics) even when no FCW algorithm is selected; with an
+    FCW algorithm it always runs"""
     period: float = 0.1
     """s: BSM transmission interval (10 Hz; SAE J2945/1 nominal rate, MODEL.md 6)"""
     per: float = 0.30

@@ -210,7 +210,7 @@ class SumoBridge:
         self._get_pos = self._fast("getLanePosition")
         self._get_speed = self._fast("getSpeed")
         self._get_accel = self._fast("getAcceleration")
-        self._get_leader = self.v.getLeader
+        self._get_leader = self._fast("getLeader")  # raw: ("", -1.0) when there is no leader
         self._set_speed = self._fast("setSpeed")
 
     def close(self) -> None:
@@ -390,27 +390,23 @@ class SumoBridge:
                 lanes, pos, self._length[rows])
         row_of = self.row_of
         # leaders: the next vehicle in the same lane; the lane's front-most asks SUMO
-        leader = np.full(rows.size, -1, np.int64)
-        gap = np.full(rows.size, np.inf)
-        if rows.size:
-            same = lanes[1:] == lanes[:-1]
-            nxt = np.flatnonzero(same)
-            leader[nxt] = rows[nxt + 1]
-            gap[nxt] = pos[nxt + 1] - self._length[rows[nxt + 1]] - pos[nxt]
-            last = np.flatnonzero(np.concatenate([~same, [True]]))
+        leader = np.empty(m, np.int64)
+        gap = np.empty(m)
+        if m:
+            leader[:-1] = rows[1:]
+            gap[:-1] = pos[1:] - self._length[rows[1:]] - pos[:-1]
+            ends = np.cumsum(counts) - 1  # the front-most vehicle of each lane
             get_leader = self._get_leader
-            for j in last.tolist():
-                r = rows[j]
-                res = get_leader(all_ids[j], self.lookahead)
-                if res and res[0] in row_of:
-                    leader[j] = row_of[res[0]]
-                    gap[j] = res[1] + self._min_gap[r]
+            lookahead = self.lookahead
+            min_gap = self._min_gap
+            for j in ends.tolist():
+                res = get_leader(all_ids[j], lookahead)  # libsumo ("", -1), TraCI None: none
+                r = row_of.get(res[0], -1) if res else -1
+                leader[j] = r
+                gap[j] = res[1] + min_gap[rows[j]] if r >= 0 else np.inf
         st.leader[rows] = leader
         st.gap[rows] = gap
-        has = leader >= 0
-        ls = np.full(rows.size, np.nan)
-        ls[has] = st.speed[leader[has]]
-        st.leader_speed[rows] = ls
+        st.leader_speed[rows] = np.where(leader >= 0, st.speed[leader], np.nan)
         return st
 
     def push(self, speed: np.ndarray) -> None:
