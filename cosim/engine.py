@@ -147,6 +147,10 @@ class Engine:
         self._thw_lag = max(1, int(round(2.0 / sc.output.headway_every)))
         self._thw_ring = np.full((self._thw_lag, n), np.nan)
         self._ttc_now = np.full(n, np.nan)
+        # every row's acceleration over the last 3 s: "the leader was braking hard" looks at the
+        # hardest braking in that window, not only at the instant of contact
+        self._acc_lag = max(1, int(round(3.0 / sc.step_length)))
+        self._acc_ring = np.zeros((self._acc_lag, n))
 
     def _init_dil(self) -> None:
         from cosim import dynamics
@@ -162,8 +166,9 @@ class Engine:
         # s, when each driver last had its eyes off the road (collision attribution)
         self.last_distracted = np.full(self.pop.n, -np.inf)
         # a crash counts as distraction-caused when the eyes were off the road within this
-        # window before it: the 1.4 s perception delay plus 1.5 s to react to the late view
-        self.distraction_window = float(sc.driver.reaction_time) + 1.5
+        # window before it: the 1.4 s perception delay (the driver still acts on what it saw
+        # while distracted) plus 2.5 s to respond to the late view and brake
+        self.distraction_window = float(sc.driver.reaction_time) + 2.5
         self._dyn_step = dynamics.step
         self._dyn_init = dynamics.init_state
 
@@ -201,7 +206,7 @@ class Engine:
                     self.t - self.last_distracted[i] <= self.distraction_window) if dil else False,
                 "collider_distracted_now": bool(self.driver.distracted[i]) if dil else False,
                 "collider_emergency": bool(self.driver.emergency[i]) if dil else False,
-                "victim_accel": float(a[j]),
+                "victim_accel": float(min(a[j], self._acc_ring[:, j].min())),
                 "victim_emergency": bool(self.driver.emergency[j]) if dil else False,
                 "victim_wrecked": bool(ev.pile_up),
                 "victim_lane_change_age": float(lc_age) if np.isfinite(lc_age) else np.nan,
@@ -346,19 +351,22 @@ class Engine:
             pedal = self.driver.pedal[r]
             state = self.driver.state[r].astype(float)
             a_ref = self.driver.a_ref[r]
+            distracted = self.driver.distracted[r].astype(float)
+            seen_gap = self.driver.perceived_gap[r]
         else:
-            pedal = state = a_ref = np.full(r.size, np.nan)
+            pedal = state = a_ref = distracted = seen_gap = np.full(r.size, np.nan)
         self._traces.append(np.column_stack([
             np.full(r.size, self.t), r, v[r], a[r], pedal, state, a_ref, st.gap[r],
-            st.leader_speed[r], st.pos[r], st.lane[r]]))
+            st.leader_speed[r], st.pos[r], st.lane[r], distracted, seen_gap, st.leader[r]]))
 
     def traces(self) -> pd.DataFrame:
         cols = ["time", "row", "speed", "accel", "pedal", "state", "a_ref", "gap",
-                "leader_speed", "pos", "lane"]
+                "leader_speed", "pos", "lane", "distracted", "perceived_gap", "leader"]
         if not self._traces:
             return pd.DataFrame(columns=cols)
         df = pd.DataFrame(np.vstack(self._traces), columns=cols)
         df["row"] = df["row"].astype(int)
+        df["leader"] = df["leader"].astype(int)
         df["mode"] = self.sc.mode
         return df
 
@@ -377,6 +385,7 @@ class Engine:
         on = st.active & ~st.wrecked
         if self.smooth is not None:
             self.smooth.add(a, on, self.pop.cls)
+        self._acc_ring[k % self._acc_lag] = a
         sample = k % self._thw_every == 0
         if not (sample or self.fcw_on or self.warnings.n_open):
             return  # nothing below needs this step
@@ -447,7 +456,9 @@ class Engine:
         self.last_distracted[self.driver.distracted] = self.t
         self._dyn_step(dyn, pedal, self.sc.step_length, self.sc.vehicle, out=dyn)
         self._apply_scripts()
-        held = st.wrecked | ~st.active
+        # wrecks and drivers off the road stand still; a vehicle waiting for SUMO's insertion
+        # keeps the speed it is inserted with
+        held = st.wrecked | ~(st.active | st.pending)
         if held.any():
             dyn.speed[held] = 0.0
             dyn.accel[held] = 0.0
