@@ -1,8 +1,8 @@
 """A short study on the real SUMO produces every table and figure; re-running skips the runs.
 
-The simulated duration is a parameter: ``COSIM_STUDY_DURATION`` (s, default 60). The issue's
-acceptance run is 150 vehicles x 600 s x 5 configurations x 2 seeds:
-``COSIM_STUDY_DURATION=600 pytest tests/experiments/test_study.py``.
+The default is the issue's acceptance run: 150 vehicles x 600 s x 5 configurations x 2 seeds
+(about 2-3 minutes on 2 cores). ``COSIM_STUDY_DURATION`` (s) shortens it for quick local checks,
+e.g. ``COSIM_STUDY_DURATION=60 pytest tests/experiments/test_study.py``.
 """
 
 import os
@@ -14,7 +14,7 @@ from cosim.experiments.study import STUDY_ALGORITHMS, run_study
 
 pytestmark = pytest.mark.sumo
 
-DURATION = float(os.environ.get("COSIM_STUDY_DURATION", "60"))
+DURATION = float(os.environ.get("COSIM_STUDY_DURATION", "600"))
 TABLES = ("study.csv", "study.md", "study_long.csv", "per_run.csv", "causes.csv", "causes.md",
           "warning_stats.csv", "warning_stats.md", "runs.csv")
 FIGURES = ("headway_density.png", "ttc_at_warning_ecdf.png", "thw_at_warning_ecdf.png",
