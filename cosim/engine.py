@@ -288,7 +288,7 @@ class Engine:
             while env.peek() <= self.t:  # SimPy events due by now (radio, distraction, ...)
                 env.step()
             if every == 1 or k % every == 0:
-                bridge.pull(read_accel=every > 1)
+                bridge.pull()
             if self.sc.mode == "dil":
                 self._drive()
             elif self.scripts:

@@ -146,6 +146,7 @@ class SumoBridge:
         self.generation = np.zeros(n, dtype=np.int64)
         self.types: list[DriverType] | None = None
         self._prev_speed = np.zeros(n)
+        self._last_pull_t = 0.0
         self._routes: dict[int, list[str]] = {}
         self._route_check_every = 10.0  # s between route-extension checks
         self._next_route_check = 0.0
@@ -348,8 +349,9 @@ class SumoBridge:
     def pull(self, read_accel: bool = False) -> FleetState:
         """Read every vehicle's state into :attr:`state` (one pass of bulk getters).
 
-        ``read_accel``: ask SUMO for the acceleration (when the previous step was not pulled);
-        otherwise it is the speed difference over the step (exact for SUMO's Euler update).
+        ``read_accel``: ask SUMO for each vehicle's acceleration; otherwise it is the speed
+        difference since the last read over the time since it (over one step exact for SUMO's
+        Euler update).
         """
         st = self.state
         get_ids = self.api.lane.getLastStepVehicleIDs
@@ -383,7 +385,11 @@ class SumoBridge:
         if read_accel:
             st.accel[rows] = np.fromiter(map(self._get_accel, all_ids), float, m)
         else:
-            st.accel[rows] = (st.speed[rows] - self._prev_speed[rows]) / self.dt
+            # over one step exact for SUMO's Euler update; over a longer gap between reads the
+            # mean acceleration since the last read
+            dt = max(self.dt, self.t - self._last_pull_t)
+            st.accel[rows] = (st.speed[rows] - self._prev_speed[rows]) / dt
+        self._last_pull_t = self.t
         self._prev_speed[rows] = st.speed[rows]
         if self.need_pose:  # x, y, heading, curvature: only the radio uses them
             st.x[rows], st.y[rows], st.heading[rows], st.curvature[rows] = self.lanes.pose(
