@@ -50,12 +50,20 @@ def overrides_from_args(args: argparse.Namespace) -> dict[str, Any]:
 
 
 def cmd_run(args: argparse.Namespace) -> int:
-    from cosim.engine import RunIncomplete, run
+    from cosim.engine import run
+
+    return run_and_report(args, lambda sc: run(sc, out_dir=args.out, progress=not args.quiet))
+
+
+def run_and_report(args: argparse.Namespace, run_fn) -> int:
+    """Load the scenario from ``args``, run it with ``run_fn(scenario) -> Results``, print the
+    summary (and the study table); a stopped run keeps its partial results (exit code 3)."""
+    from cosim.engine import RunIncomplete
     from cosim.scenario import load_scenario
 
     sc = load_scenario(args.scenario, overrides_from_args(args))
     try:
-        res = run(sc, out_dir=args.out, progress=not args.quiet)
+        res = run_fn(sc)
     except RunIncomplete as inc:
         print(f"cosim: run incomplete ({inc.cause!r}); partial results in {args.out}",
               file=sys.stderr)

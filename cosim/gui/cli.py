@@ -43,27 +43,17 @@ def _options(args: argparse.Namespace, window=(900, 900)):
 
 
 def cmd_run_gui(args: argparse.Namespace) -> int:
-    from cosim.cli import EXIT_INCOMPLETE, _print_summary, overrides_from_args
-    from cosim.engine import RunIncomplete
+    from cosim.cli import run_and_report
     from cosim.gui.display import DisplayError
     from cosim.gui.view import run_gui
-    from cosim.scenario import load_scenario
 
-    sc = load_scenario(args.scenario, overrides_from_args(args))
     try:
-        res = run_gui(sc, out_dir=args.out, progress=not args.quiet, options=_options(args))
+        return run_and_report(args, lambda sc: run_gui(sc, out_dir=args.out,
+                                                       progress=not args.quiet,
+                                                       options=_options(args)))
     except DisplayError as err:
         print(f"cosim: error: {err}", file=sys.stderr)
         return 2
-    except RunIncomplete as inc:
-        print(f"cosim: run incomplete ({inc.cause!r}); partial results in {args.out}",
-              file=sys.stderr)
-        _print_summary(inc.results.summary, args.out)
-        return EXIT_INCOMPLETE
-    _print_summary(res.summary, args.out)
-    if res.summary.get("table"):
-        print(res.summary["table"])
-    return 0
 
 
 def cmd_snapshot(args: argparse.Namespace) -> int:
