@@ -5,8 +5,13 @@ simulation step. Per step, for all vehicles at once:
 
 1. **Attention** (:mod:`cosim.driver.distraction`): episodic distraction, 3 % stationary share.
 2. **Field of view**: the leader is perceived when SUMO reports one and its net gap is within
-   ``attentive_range`` (150 m) or, while distracted, ``distracted_range`` (5 m). An unperceived
-   leader is recorded as gap = inf (free road).
+   ``attentive_range`` (150 m) or, while distracted, ``distracted_range`` (5 m). By default
+   (MODEL.md 4.1/4.4 as written) an unperceived leader is free road (gap = inf): a distracted
+   driver speeds up towards v0 into whatever is ahead (measured on the ring, 150 drivers, 3 %
+   distracted, no FCW: about 1,700 crashes in 90 minutes). With ``distracted_memory`` a driver
+   who looks away keeps driving on the leader it last saw, assumed to hold the speed it had then
+   (the remembered gap changes only with its own motion): it misses only a leader that slows
+   during the glance (measured: 0 crashes in 10 minutes without FCW).
 3. **Perception delay**: the perceived scene - gap, leader speed, *own speed* and whether the
    eyes were on the road - goes into a delay line of round(reaction_time / dt) steps
    (1.4 s = 14 steps at dt = 0.1 s) and the driver decides on the scene perceived 1.4 s ago.
@@ -50,7 +55,13 @@ simulation step. Per step, for all vehicles at once:
    lands exactly at t_a + 1.3 s. Full braking holds at least ``emergency_min_duration`` (1 s)
    and ends at the first step where (a) the car is stopped (current speed <= stop_speed), or
    (b) the delayed view is attentive and shows no leader, or a leader that is not closing
-   (own speed <= leader speed) at a gap > s0. Then normal control resumes from p = -1 (the
+   (own speed <= leader speed) at a gap > s0, or (c, ``emergency_exit_comfortable``) stopping
+   behind the perceived leader now needs no more than the driver's comfortable deceleration
+   beta, the closing speed over the room left after one more reaction time: (v - v_l)^2 /
+   (2 (s - s0 - (v - v_l) T)) <= beta; IDM then brakes the rest of the way. Without (c) every
+   alert ends in a standstill: the follower of a car that stopped is alerted in turn and a wave
+   of full stops runs round the ring (measured: CAMP, 150 drivers, 10 min: 2,911 warnings,
+   21 crashes caused by the braking, against 0 crashes without FCW). Then normal control resumes from p = -1 (the
    foot eases off the brake at the fuzzy-PD rate). Alerts for a driver already in emergency
    are ignored; a repeated alert while pending keeps the earliest alert time. With
    ``alert_ends_distraction`` (default) the alert also ends a distraction episode at once.
@@ -159,6 +170,9 @@ class DriverModel:
         self._filter = MovingAverage(n, self.filter_steps)
         self._attention = Distraction(n, params, rng)
         self._scene = np.empty((4, n))
+        self._mem_gap = np.full(n, np.inf)  # m, remembered gap (distracted_memory)
+        self._mem_vl = np.zeros(n)  # m/s, remembered leader speed
+        self._mem_ok = np.zeros(n, bool)  # a remembered leader exists
 
         self.pedal = np.zeros(n)
         self.a_ref = np.zeros(n)
@@ -228,6 +242,7 @@ class DriverModel:
         rows = rows.astype(np.intp, copy=False)
         self._delay.reset_rows(rows)
         self._filter.reset_rows(rows)
+        self._mem_ok[rows] = False
         self._attention.restart_rows(rows)
         self._attention.distracted[rows] = False
         self.pedal[rows] = 0.0
@@ -292,8 +307,20 @@ class DriverModel:
             vis = p.attentive_range
         seen = leader_present & (gap <= vis)
         scene = self._scene
-        scene[0] = np.where(seen, gap, np.inf)
-        scene[1] = np.where(seen, leader_speed, speed)
+        if p.distracted_memory:
+            # eyes off the road: the driver carries on with the leader it last saw, assumed to
+            # keep its last seen speed; the remembered gap changes with the own motion only
+            mem_gap, mem_vl, mem_ok = self._mem_gap, self._mem_vl, self._mem_ok
+            blind = distracted & ~seen & mem_ok
+            mem_gap += np.where(blind, (mem_vl - speed) * self.dt, 0.0)
+            np.copyto(mem_gap, gap, where=seen)
+            np.copyto(mem_vl, leader_speed, where=seen)
+            mem_ok[:] = seen | blind
+            scene[0] = np.where(seen, gap, np.where(blind, np.maximum(mem_gap, 0.0), np.inf))
+            scene[1] = np.where(seen, leader_speed, np.where(blind, mem_vl, speed))
+        else:
+            scene[0] = np.where(seen, gap, np.inf)
+            scene[1] = np.where(seen, leader_speed, speed)
         scene[2] = speed
         np.logical_not(distracted, out=scene[3], casting="unsafe")
         # 3. delay
@@ -404,6 +431,13 @@ class DriverModel:
         safe_view = (d_att > 0.5) & (
             np.isinf(d_gap) | ((d_v <= d_vl) & (d_gap > self.s0))
         )
+        if self.params.emergency_exit_comfortable:
+            # the threat is handled once stopping behind the perceived leader takes no more than
+            # the comfortable deceleration: IDM brakes the rest of the way
+            with np.errstate(divide="ignore", invalid="ignore"):
+                room = d_gap - self.s0 - np.maximum(d_v - d_vl, 0.0) * self.reaction_time
+                need = np.where(room > 0.0, np.maximum(d_v - d_vl, 0.0) ** 2 / (2.0 * room), np.inf)
+            safe_view |= (d_att > 0.5) & np.isfinite(d_gap) & (need <= self.beta)
         leave = held & ((speed <= self.params.stop_speed) | safe_view)
         if leave.any():
             em &= ~leave

@@ -72,6 +72,10 @@ class DriverParams:
     """s, moving-average window on the measured acceleration (MODEL.md 4.2 suggests 0.5 s)"""
     attentive_range: float = 150.0
     """m, how far an attentive driver sees the leader (MODEL.md 4.4 suggests 150 m)"""
+    distracted_memory: bool = False
+    """True (ours): a distracted driver keeps driving on the leader it last saw, assumed at its
+    last seen speed. False (default, MODEL.md 4.1/4.4 as written: the driving state follows what
+    the driver perceives): an unseen leader is free road, the driver speeds up towards v0"""
     distracted_range: float = 5.0
     """m, vision range while eyes are off the road (our choice: "a few metres", MODEL.md 4.4)"""
     distracted_fraction: float = 0.03
@@ -102,6 +106,9 @@ class DriverParams:
     """1/s, proportional gain of the PD term: pedal rate per unit normalised error (ours)"""
     kd: float = 0.4
     """dimensionless, derivative gain: pedal rate per unit rate of normalised error (ours)"""
+    emergency_exit_comfortable: bool = True
+    """the emergency state also ends once stopping behind the perceived leader needs no more than
+    the comfortable deceleration beta (ours, see cosim.driver.model step 7)"""
     emergency_min_duration: float = 1.0
     """s, full braking lasts at least this long before the exit rule is checked (ours)"""
     stop_speed: float = 0.1

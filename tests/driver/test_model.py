@@ -116,8 +116,9 @@ def test_alert_while_braking_keeps_normal_braking_until_1_3_s(helpers):
 
 
 def test_emergency_exit_when_leader_stops_closing(helpers):
-    # closing until 12.0 s, then the leader is faster; alert at 10.0 s
-    m = helpers.model()
+    # closing until 12.0 s, then the leader is faster; alert at 10.0 s (exit rule (b) alone)
+    m = helpers.model(params=DriverParams(distracted_fraction=0.0,
+                                          emergency_exit_comfortable=False))
     r = drive(m, 200, speed=12.0, gap=25.0, vl=lambda k: 8.0 if k < 120 else 14.0, alerts=(100,))
     s = r["state"][:, 0]
     # braking from 11.3 s; the opening is seen at 13.4 s: emergency ends there
@@ -129,7 +130,8 @@ def test_emergency_exit_when_leader_stops_closing(helpers):
 
 
 def test_emergency_exit_when_stopped_and_minimum_hold(helpers):
-    m = helpers.model()
+    m = helpers.model(params=DriverParams(distracted_fraction=0.0,
+                                          emergency_exit_comfortable=False))
     # closing forever, the car "stops" at 13.0 s: exit then (held since 11.3 s > 1 s)
     r = drive(m, 160, speed=lambda k: 12.0 if k < 130 else 0.0, gap=25.0, vl=8.0, alerts=(100,))
     s = r["state"][:, 0]
@@ -195,7 +197,7 @@ def test_field_of_view(helpers):
 
 def test_reset_rows_gives_fresh_state(helpers):
     m = helpers.model(cls=(1, 1))
-    drive(m, 150, speed=12.0, gap=25.0, vl=8.0, alerts=(100,))
+    drive(m, 150, speed=12.0, gap=25.0, vl=0.0, alerts=(100,))  # a standing car: braking on
     assert m.emergency.all()
     m.reset_rows(np.array([1]), 20.0)
     assert m.emergency[0]
@@ -316,3 +318,17 @@ def test_delay_own_speed_switch(helpers):
                   present=False)
         a = r["a_ref"][:, 0]
         assert np.flatnonzero(a != a[0])[0] == first
+
+
+def test_emergency_ends_once_comfortable_braking_suffices(helpers):
+    # closing at 4 m/s with 25 m to go: after the 1 s minimum hold, stopping needs
+    # 4^2 / (2 (25 - 2 - 4 * 1.4)) = 0.46 m/s^2 < beta: exit rule (c) hands over to IDM
+    m = helpers.model()
+    r = drive(m, 200, speed=12.0, gap=25.0, vl=8.0, alerts=(100,))
+    s = r["state"][:, 0]
+    assert np.all(s[113:123] == EMERGENCY)
+    assert s[123] != EMERGENCY
+    # a hard case keeps braking: closing at 12 m/s, 25 m to go
+    m = helpers.model()
+    r = drive(m, 200, speed=12.0, gap=25.0, vl=0.0, alerts=(100,))
+    assert np.all(r["state"][113:200, 0] == EMERGENCY)

@@ -49,7 +49,8 @@ def test_nhtsa_early_warns_and_follower_brakes_fully_13s_later():
     assert T_BRAKE <= t_w <= T_BRAKE + 0.5  # the first BSMs of the braking leader trigger it
     tr = res.traces[res.traces["row"] == 0].set_index("time")
     before = tr.loc[tr.index < t_w + 1.3 - 1e-6]
-    after = tr.loc[(tr.index >= t_w + 1.3 - 1e-6) & (tr.index < t_w + 2.3)]
+    # full braking holds at least emergency_min_duration (1 s)
+    after = tr.loc[(tr.index >= t_w + 1.3 - 1e-6) & (tr.index < t_w + 2.3 - 0.05)]
     assert (before.loc[before.index > t_w, "pedal"] > -1.0).all()  # not before the reaction
     assert np.isclose(after["pedal"].iloc[0], -1.0)  # full brake exactly 1.3 s after the alert
     assert (after["state"] == 2).all()  # emergency state
