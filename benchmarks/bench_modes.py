@@ -1,6 +1,7 @@
 """Wall time of cosim's modes against plain SUMO on the same scenario, in the same invocation.
 
-    python benchmarks/bench_modes.py [--duration 900] [--repeat 3] [--modes cfm,dil] [--fcw camp]
+    python benchmarks/bench_modes.py [--duration 900] [--repeat 3]
+        [--modes cfm,dil,dil+radio,dil+camp] [--set driver.distracted_fraction=0.0]
 
 Plain SUMO: the same network, the same 150 vTypes (SUMO's IDM with each driver's parameters) and
 the same evenly spaced fleet, stepped with libsumo.simulationStep() and nothing else (set-up not
@@ -37,12 +38,18 @@ def plain_sumo(sc) -> float:
             b.close()
 
 
-def cosim_mode(sc, mode: str, fcw: str) -> float:
+def cosim_mode(sc, mode: str) -> float:
+    """``mode`` is "cfm", "dil", or a variant "dil+radio" (radio without FCW) / "dil+NAME"
+    (FCW algorithm NAME)."""
     from cosim.scenario import scenario_from_dict, scenario_to_dict
 
     d = scenario_to_dict(sc)
-    d["mode"] = mode
-    d["fcw"]["algorithm"] = fcw
+    base, _, extra = mode.partition("+")
+    d["mode"] = base
+    if extra == "radio":
+        d["radio"]["always_on"] = True
+    elif extra:
+        d["fcw"]["algorithm"] = extra
     s2 = scenario_from_dict(d, base_dir=sc.base_dir)
     t0 = time.perf_counter()
     Engine(s2, progress=False).run()
@@ -53,20 +60,28 @@ def main() -> None:
     ap = argparse.ArgumentParser()
     ap.add_argument("--duration", type=float, default=900.0)
     ap.add_argument("--repeat", type=int, default=3)
-    ap.add_argument("--modes", default="cfm")
-    ap.add_argument("--fcw", default="none")
+    ap.add_argument("--modes", default="cfm",
+                    help="comma-separated: cfm, dil, dil+radio, dil+camp, cfm+nhtsa-early, ...")
+    ap.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
+                    help="scenario override for every run (TOML value)")
     args = ap.parse_args()
-    sc = load_scenario(overrides={"duration": args.duration})
+    import tomllib
+
+    overrides = {"duration": args.duration}
+    for item in args.set:
+        key, raw = item.split("=", 1)
+        overrides[key] = tomllib.loads(f"v = {raw}")["v"]
+    sc = load_scenario(overrides=overrides)
     modes = [m for m in args.modes.split(",") if m]
     times: dict[str, list[float]] = {"plain SUMO": [], **{m: [] for m in modes}}
     for _ in range(args.repeat):
         times["plain SUMO"].append(plain_sumo(sc))
         for m in modes:
-            times[m].append(cosim_mode(sc, m, args.fcw))
+            times[m].append(cosim_mode(sc, m))
     base = statistics.median(times["plain SUMO"])
     steps = int(round(sc.duration / sc.step_length))
     print(f"{sc.fleet.vehicles} vehicles, {sc.duration:.0f} s simulated ({steps} steps), "
-          f"fcw={args.fcw}, median of {args.repeat}")
+          f"overrides {args.set}, median of {args.repeat}")
     print(f"{'run':<12} {'wall s':>8} {'us/step':>9} {'ratio':>7}")
     for name, ts in times.items():
         med = statistics.median(ts)

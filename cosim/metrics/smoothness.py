@@ -4,7 +4,9 @@ Jerk is the change of a vehicle's acceleration over one step divided by the step
 between consecutive steps in which the vehicle was on the road and not a wreck (a re-inserted
 vehicle starts a new series). |a| and |jerk| of every step go into fixed histograms per class,
 from which the RMS values, percentiles and shares of abrupt changes in ``to_dict`` come (every
-step, not a subsample: abrupt acceleration changes are rare and dominate the RMS jerk).
+step, not a subsample: abrupt acceleration changes are rare and dominate the RMS jerk). Steps
+are buffered and folded into the histograms ``block`` steps at a time (one histogram update per
+block instead of per step).
 """
 
 from __future__ import annotations
@@ -19,10 +21,8 @@ from cosim.metrics.histogram import CLASSES, ClassHistogram
 class Smoothness:
     """Acceleration / jerk statistics of ``n`` rows stepped every ``dt`` s."""
 
-    def __init__(self, n: int, dt: float, every: int = 1):
+    def __init__(self, n: int, dt: float, block: int = 50):
         self.dt = float(dt)
-        self.every = max(1, int(every))  # jerk is computed every step, sampled every k-th
-        self._k = 0
         self.prev = np.full(n, np.nan)
         self.accel = ClassHistogram(0.0, 15.0, 0.05)  # |a|, m/s^2
         self.jerk = ClassHistogram(0.0, 100.0, 0.1)  # |jerk|, m/s^3
@@ -30,53 +30,69 @@ class Smoothness:
         self.sum_j2 = np.zeros(len(CLASSES))
         self.n_a = np.zeros(len(CLASSES), np.int64)
         self.n_j = np.zeros(len(CLASSES), np.int64)
+        self._a = np.full((block, n), np.nan)
+        self._j = np.full((block, n), np.nan)
+        self._k = 0
+        self._cls: np.ndarray | None = None
 
     def add(self, accel: np.ndarray, on: np.ndarray, cls: np.ndarray) -> None:
         """One step: ``accel`` (n,) m/s^2 of every row, ``on`` (n,) bool rows on the road."""
-        a = np.where(on, accel, np.nan)
-        prev = self.prev
+        a = self._a[self._k]
+        np.copyto(a, accel)
+        a[~on] = np.nan
+        np.subtract(a, self.prev, out=self._j[self._k])
         self.prev = a
+        self._cls = cls
         self._k += 1
-        if self._k % self.every:
+        if self._k == self._a.shape[0]:
+            self._flush()
+
+    def _flush(self) -> None:
+        k = self._k
+        if k == 0 or self._cls is None:
             return
-        j = (a - prev) / self.dt
-        k = len(CLASSES)
+        cls = np.broadcast_to(self._cls, (k, self._cls.size))
+        k_cls = len(CLASSES)
+        a = self._a[:k]
+        j = self._j[:k] / self.dt
         m = np.isfinite(a)
         self.accel.add(np.abs(a[m]), cls[m])
-        self.sum_a2 += np.bincount(cls[m], a[m] ** 2, minlength=k)
-        self.n_a += np.bincount(cls[m], minlength=k)
+        self.sum_a2 += np.bincount(cls[m], a[m] ** 2, minlength=k_cls)
+        self.n_a += np.bincount(cls[m], minlength=k_cls)
         m = np.isfinite(j)
         self.jerk.add(np.abs(j[m]), cls[m])
-        self.sum_j2 += np.bincount(cls[m], j[m] ** 2, minlength=k)
-        self.n_j += np.bincount(cls[m], minlength=k)
+        self.sum_j2 += np.bincount(cls[m], j[m] ** 2, minlength=k_cls)
+        self.n_j += np.bincount(cls[m], minlength=k_cls)
+        self.prev = self._a[k - 1].copy()
+        self._k = 0
 
     def reset(self, rows: np.ndarray) -> None:
         self.prev[rows] = np.nan
+        if self._k:
+            self._a[self._k - 1, rows] = np.nan  # the next step's jerk starts a new series
 
     def to_dict(self) -> dict[str, Any]:
+        self._flush()
         out: dict[str, Any] = {}
         for k, c in enumerate([*CLASSES, "all"]):
             sl = slice(None) if c == "all" else slice(k, k + 1)
             na, nj = int(self.n_a[sl].sum()), int(self.n_j[sl].sum())
-            rms_a = float(np.sqrt(self.sum_a2[sl].sum() / na)) if na else None
-            rms_j = float(np.sqrt(self.sum_j2[sl].sum() / nj)) if nj else None
-            cls_arg = None if c == "all" else c
             out[c] = {
                 "samples": nj,
-                "rms_accel": rms_a,
-                "rms_jerk": rms_j,
-                "p95_abs_jerk": _q(self.jerk, 0.95, cls_arg),
-                "p99_abs_jerk": _q(self.jerk, 0.99, cls_arg),
-                "p95_abs_accel": _q(self.accel, 0.95, cls_arg),
-                "p999_abs_jerk": _q(self.jerk, 0.999, cls_arg),
+                "rms_accel": float(np.sqrt(self.sum_a2[sl].sum() / na)) if na else None,
+                "rms_jerk": float(np.sqrt(self.sum_j2[sl].sum() / nj)) if nj else None,
+                "p95_abs_jerk": _q(self.jerk, 0.95, c),
+                "p99_abs_jerk": _q(self.jerk, 0.99, c),
+                "p999_abs_jerk": _q(self.jerk, 0.999, c),
+                "p95_abs_accel": _q(self.accel, 0.95, c),
                 "share_jerk_above_2": _share_above(self.jerk, 2.0, c),
                 "share_jerk_above_5": _share_above(self.jerk, 5.0, c),
             }
         return out
 
 
-def _q(h: ClassHistogram, q: float, cls: str | None) -> float | None:
-    v = h.quantile(q, "all" if cls is None else cls)
+def _q(h: ClassHistogram, q: float, cls: str) -> float | None:
+    v = h.quantile(q, cls)
     return float(v) if np.isfinite(v) else None
 
 
