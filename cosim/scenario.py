@@ -103,7 +103,7 @@ class OutputParams:
 
     progress: bool = True
     """a progress bar in simulated time on stderr"""
-    headway_every: float = 0.5
+    headway_every: float = 1.0
     """s, time headway of every vehicle sampled into the histograms this often"""
     kinematics: bool = False
     """acceleration and jerk statistics (summary "kinematics"); always on in dil mode and with
