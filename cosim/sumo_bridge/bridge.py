@@ -210,7 +210,6 @@ class SumoBridge:
         self.sim = api.simulation
         self._get_pos = self._fast("getLanePosition")
         self._get_speed = self._fast("getSpeed")
-        self._get_accel = self._fast("getAcceleration")
         self._get_leader = self._fast("getLeader")  # raw: ("", -1.0) when there is no leader
         self._set_speed = self._fast("setSpeed")
 
@@ -346,12 +345,11 @@ class SumoBridge:
         raw = getattr(getattr(self.api, "_libsumo", None), f"vehicle_{name}", None)
         return raw if raw is not None else getattr(self.v, name)
 
-    def pull(self, read_accel: bool = False) -> FleetState:
+    def pull(self) -> FleetState:
         """Read every vehicle's state into :attr:`state` (one pass of bulk getters).
 
-        ``read_accel``: ask SUMO for each vehicle's acceleration; otherwise it is the speed
-        difference since the last read over the time since it (over one step exact for SUMO's
-        Euler update).
+        The acceleration is the speed difference since the last read over the time since it
+        (over one step exact for SUMO's Euler update).
         """
         st = self.state
         get_ids = self.api.lane.getLastStepVehicleIDs
@@ -382,13 +380,10 @@ class SumoBridge:
         st.pos[rows] = pos
         if not self.override:
             st.speed[rows] = np.fromiter(map(self._get_speed, all_ids), float, m)
-        if read_accel:
-            st.accel[rows] = np.fromiter(map(self._get_accel, all_ids), float, m)
-        else:
-            # over one step exact for SUMO's Euler update; over a longer gap between reads the
-            # mean acceleration since the last read
-            dt = max(self.dt, self.t - self._last_pull_t)
-            st.accel[rows] = (st.speed[rows] - self._prev_speed[rows]) / dt
+        # over one step exact for SUMO's Euler update; over a longer gap between reads the mean
+        # acceleration since the last read
+        dt = max(self.dt, self.t - self._last_pull_t)
+        st.accel[rows] = (st.speed[rows] - self._prev_speed[rows]) / dt
         self._last_pull_t = self.t
         self._prev_speed[rows] = st.speed[rows]
         if self.need_pose:  # x, y, heading, curvature: only the radio uses them
