@@ -146,7 +146,6 @@ class Engine:
         # time headway of every row over the last few seconds (collision attribution)
         self._thw_lag = max(1, int(round(2.0 / sc.output.headway_every)))
         self._thw_ring = np.full((self._thw_lag, n), np.nan)
-        self._ttc_now = np.full(n, np.nan)
         # every row's acceleration over the last 3 s: "the leader was braking hard" looks at the
         # hardest braking in that window, not only at the instant of contact
         self._acc_lag = max(1, int(round(3.0 / sc.step_length)))
@@ -170,7 +169,7 @@ class Engine:
         # while distracted) plus 2.5 s to respond to the late view and brake
         self.distraction_window = float(sc.driver.reaction_time) + 2.5
         self._dyn_step = dynamics.step
-        self._dyn_init = dynamics.init_state
+        self._dyn_reset = dynamics.reset
 
     # ------------------------------------------------------------------ set-up
     def driver_types(self) -> list[DriverType]:
@@ -393,7 +392,6 @@ class Engine:
         ttc_true = ttc(st.gap, v, st.leader_speed)
         thw[~on] = np.nan
         ttc_true[~on] = np.nan
-        self._ttc_now = ttc_true
         if sample:
             # headway history for attribution ("2 s before the crash"), at the sampling rate
             self._thw_ring[(k // self._thw_every) % self._thw_lag] = thw
@@ -466,19 +464,17 @@ class Engine:
 
     def _reset_rows(self, rows: np.ndarray, speed: np.ndarray | None = None) -> None:
         """Fresh driver, vehicle, radio and FCW state for drivers re-inserted after a crash."""
-        if getattr(self, "radio", None) is not None:
+        if self.radio is not None:
             self.radio.reset_rows(rows)
-        if getattr(self, "fcw_on", False):
+        if self.fcw_on:
             self.episodes.reset(rows)
-        if getattr(self, "smooth", None) is not None:
+        if self.smooth is not None:
             self.smooth.reset(rows)
         if self.sc.mode != "dil":
             return
         if speed is None:
             speed = self.bridge.state.speed[rows]
-        fresh = self._dyn_init(rows.size, speed, self.sc.vehicle)
-        for name in ("speed", "accel", "gear", "rpm"):
-            getattr(self.dyn, name)[rows] = getattr(fresh, name)
+        self._dyn_reset(self.dyn, rows, speed, self.sc.vehicle)
         self.driver.reset_rows(rows, speed)
 
     @property
