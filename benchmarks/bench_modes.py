@@ -38,9 +38,9 @@ def plain_sumo(sc) -> float:
             b.close()
 
 
-def cosim_mode(sc, mode: str) -> float:
-    """``mode`` is "cfm", "dil", or a variant "dil+radio" (radio without FCW) / "dil+NAME"
-    (FCW algorithm NAME)."""
+def mode_scenario(sc, mode: str):
+    """``sc`` in ``mode``: "cfm", "dil", or a variant "dil+radio" (radio without FCW) /
+    "dil+NAME" (FCW algorithm NAME)."""
     from cosim.scenario import scenario_from_dict, scenario_to_dict
 
     d = scenario_to_dict(sc)
@@ -50,7 +50,26 @@ def cosim_mode(sc, mode: str) -> float:
         d["radio"]["always_on"] = True
     elif extra:
         d["fcw"]["algorithm"] = extra
-    s2 = scenario_from_dict(d, base_dir=sc.base_dir)
+    return scenario_from_dict(d, base_dir=sc.base_dir)
+
+
+def base_scenario(duration: float, sets: list[str]):
+    """The default scenario for ``duration`` s with ``--set KEY=VALUE`` overrides."""
+    import tomllib
+
+    overrides = {"duration": duration}
+    for item in sets:
+        key, raw = item.split("=", 1)
+        overrides[key] = tomllib.loads(f"v = {raw}")["v"]
+    return load_scenario(overrides=overrides)
+
+
+def cosim_scenario(mode: str, duration: float, sets: list[str]):
+    return mode_scenario(base_scenario(duration, sets), mode)
+
+
+def cosim_mode(sc, mode: str) -> float:
+    s2 = mode_scenario(sc, mode)
     t0 = time.perf_counter()
     Engine(s2, progress=False).run()
     return time.perf_counter() - t0
@@ -65,13 +84,7 @@ def main() -> None:
     ap.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
                     help="scenario override for every run (TOML value)")
     args = ap.parse_args()
-    import tomllib
-
-    overrides = {"duration": args.duration}
-    for item in args.set:
-        key, raw = item.split("=", 1)
-        overrides[key] = tomllib.loads(f"v = {raw}")["v"]
-    sc = load_scenario(overrides=overrides)
+    sc = base_scenario(args.duration, args.set)
     modes = [m for m in args.modes.split(",") if m]
     times: dict[str, list[float]] = {"plain SUMO": [], **{m: [] for m in modes}}
     for _ in range(args.repeat):

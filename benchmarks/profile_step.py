@@ -1,0 +1,78 @@
+"""Where a cosim step's time goes: per-component microseconds per step, for one mode.
+
+    python benchmarks/profile_step.py [--mode dil] [--duration 300] [--set KEY=VALUE ...]
+
+Wraps the engine's and the bridge's stage methods with timers (the wrappers cost ~0.3 us a
+call) and prints microseconds per step for each, next to the whole run's microseconds per step.
+Plain SUMO's step is measured in the same invocation for the ratio.
+"""
+
+from __future__ import annotations
+
+import argparse
+import time
+from collections import defaultdict
+
+from bench_modes import cosim_scenario, plain_sumo
+
+from cosim.engine import Engine
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--mode", default="dil", help="cfm, dil, dil+radio, dil+camp, ...")
+    ap.add_argument("--duration", type=float, default=300.0)
+    ap.add_argument("--set", action="append", default=[], metavar="KEY=VALUE")
+    args = ap.parse_args()
+    sc = cosim_scenario(args.mode, args.duration, args.set)
+    n_steps = int(round(sc.duration / sc.step_length))
+    plain = plain_sumo(sc) / n_steps * 1e6
+
+    eng = Engine(sc, progress=False)
+    acc: dict[str, float] = defaultdict(float)
+
+    def wrap(obj, name: str, label: str) -> None:
+        fn = getattr(obj, name)
+
+        def timed(*a, **kw):
+            t0 = time.perf_counter()
+            try:
+                return fn(*a, **kw)
+            finally:
+                acc[label] += time.perf_counter() - t0
+
+        setattr(obj, name, timed)
+
+    b = eng.bridge
+    wrap(b, "step", "SUMO step + collisions")
+    wrap(b, "pull", "bridge.pull")
+    wrap(b, "push", "bridge.push")
+    if eng.sc.mode == "dil":
+        wrap(eng.driver, "step", "driver.step")
+        wrap(eng, "_dyn_step", "dynamics.step")
+    wrap(eng, "_observe", "observe (stats, radio truth, FCW)")
+    if eng.radio is not None:
+        wrap(eng.radio, "_batch", "radio batch (in env.step)")
+        wrap(eng.radio, "set_truth", "radio.set_truth")
+        wrap(eng.radio, "estimate", "radio.estimate")
+    if eng.fcw_on:
+        wrap(eng, "fcw_eval", "fcw algorithm")
+        wrap(eng.episodes, "update", "warning episodes")
+        wrap(eng.driver, "alert", "driver.alert")
+    wrap(eng.warnings, "update", "warning near-crash tracking")
+    wrap(eng.thw_hist, "add", "headway histogram")
+    wrap(eng.ttc_hist, "add", "ttc histogram")
+    if eng.smooth is not None:
+        wrap(eng.smooth, "add", "smoothness")
+    wrap(eng.aftermath, "update", "aftermath.update")
+    t0 = time.perf_counter()
+    eng.run()
+    total = (time.perf_counter() - t0) / n_steps * 1e6
+    print(f"{args.mode}: {total:.0f} us/step = {total / plain:.2f}x plain SUMO "
+          f"({plain:.0f} us/step)")
+    for label, s in sorted(acc.items(), key=lambda kv: -kv[1]):
+        print(f"  {label:36s} {s / n_steps * 1e6:7.1f} us/step")
+
+
+if __name__ == "__main__":
+    main()
