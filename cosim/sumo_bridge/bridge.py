@@ -27,6 +27,7 @@ from pathlib import Path
 import numpy as np
 
 from cosim.state import FleetState
+from cosim.sumo_bridge import _kernels as _k
 from cosim.sumo_bridge.geometry import LaneTable, read_lanes, successor_edges
 
 SPEED_MODE_OVERRIDE = 32
@@ -159,7 +160,9 @@ class SumoBridge:
             raise ValueError(f"{self.net_file}: no lane allows passenger cars")
         self._lane_ids = list(self.lanes.ids)
         edge_code = {e: i for i, e in enumerate(dict.fromkeys(self.lanes.edge))}
-        self._lane_edge = np.array([edge_code[e] for e in self.lanes.edge])
+        self._lane_edge = np.array([edge_code[e] for e in self.lanes.edge], np.int64)
+        self._index_in_edge = np.asarray(self.lanes.index_in_edge, np.int64)
+        self._no_speed = np.zeros(0)
         self.need_pose = True  # the engine turns the pose off when nothing uses it
         self.override_rows: set[int] = set()  # rows scripted in cfm mode (speed mode 32)
         self._sent = np.full(n, np.nan)  # last speed commanded per row
@@ -212,6 +215,8 @@ class SumoBridge:
         self._get_speed = self._fast("getSpeed")
         self._get_leader = self._fast("getLeader")  # raw: ("", -1.0) when there is no leader
         self._set_speed = self._fast("setSpeed")
+        raw = getattr(getattr(api, "_libsumo", None), "lane_getLastStepVehicleIDs", None)
+        self._get_lane_ids = raw if raw is not None else api.lane.getLastStepVehicleIDs
 
     def close(self) -> None:
         if self._started:
@@ -352,62 +357,49 @@ class SumoBridge:
         (over one step exact for SUMO's Euler update).
         """
         st = self.state
-        get_ids = self.api.lane.getLastStepVehicleIDs
+        get_ids = self._get_lane_ids
         all_ids: list[str] = []
         nonempty: list[int] = []
         counts: list[int] = []
+        fronts: list[str] = []
         for li, lid in enumerate(self._lane_ids):
             ids = get_ids(lid)
             if ids:
                 all_ids.extend(ids)
                 nonempty.append(li)
                 counts.append(len(ids))
+                fronts.append(ids[-1])
         m = len(all_ids)
         rows = np.fromiter(map(self.row_of.__getitem__, all_ids), np.int64, m)
-        lanes = np.repeat(np.asarray(nonempty, np.int64), counts)
-        st.pending[rows] = False
-        st.active[rows] = True
-        prev_lane = st.lane[rows]
-        st.lane[rows] = lanes
-        changed = (prev_lane >= 0) & (prev_lane != lanes)
-        if changed.any():
-            # a lane change keeps the edge and changes the lane index; edge-to-edge is not one
-            a, b = prev_lane[changed], lanes[changed]
-            lc = (self._lane_edge[a] == self._lane_edge[b]) & (
-                self.lanes.index_in_edge[a] != self.lanes.index_in_edge[b])
-            st.last_lane_change[rows[changed][lc]] = self.t
         pos = np.fromiter(map(self._get_pos, all_ids), float, m)
-        st.pos[rows] = pos
-        if not self.override:
-            st.speed[rows] = np.fromiter(map(self._get_speed, all_ids), float, m)
+        speed = (np.fromiter(map(self._get_speed, all_ids), float, m) if not self.override
+                 else self._no_speed)
+        # leaders: the next vehicle in the same lane; the lane's front-most asks SUMO
+        k = len(fronts)
+        f_leader = np.empty(k, np.int64)
+        f_gap = np.empty(k)
+        get_leader = self._get_leader
+        lookahead = self.lookahead
+        row_of = self.row_of
+        for j, vid in enumerate(fronts):
+            res = get_leader(vid, lookahead)  # libsumo ("", -1), TraCI None: none
+            f_leader[j] = row_of.get(res[0], -1) if res else -1
+            f_gap[j] = res[1] if res else -1.0
         # over one step exact for SUMO's Euler update; over a longer gap between reads the mean
         # acceleration since the last read
         dt = max(self.dt, self.t - self._last_pull_t)
-        st.accel[rows] = (st.speed[rows] - self._prev_speed[rows]) / dt
         self._last_pull_t = self.t
-        self._prev_speed[rows] = st.speed[rows]
+        lanes_nz = np.array(nonempty, np.int64)
+        _k.pull_update(rows, lanes_nz, np.array(counts, np.int64), pos, speed,
+                       not self.override, f_leader, f_gap, self.t, dt, self._lane_edge,
+                       self._index_in_edge, self._length, self._min_gap, st.pending, st.active,
+                       st.lane, st.last_lane_change, st.pos, st.speed, st.accel,
+                       self._prev_speed, st.leader, st.gap, st.leader_speed)
         if self.need_pose:  # x, y, heading, curvature: only the radio uses them
-            st.x[rows], st.y[rows], st.heading[rows], st.curvature[rows] = self.lanes.pose(
-                lanes, pos, self._length[rows])
-        row_of = self.row_of
-        # leaders: the next vehicle in the same lane; the lane's front-most asks SUMO
-        leader = np.empty(m, np.int64)
-        gap = np.empty(m)
-        if m:
-            leader[:-1] = rows[1:]
-            gap[:-1] = pos[1:] - self._length[rows[1:]] - pos[:-1]
-            ends = np.cumsum(counts) - 1  # the front-most vehicle of each lane
-            get_leader = self._get_leader
-            lookahead = self.lookahead
-            min_gap = self._min_gap
-            for j in ends.tolist():
-                res = get_leader(all_ids[j], lookahead)  # libsumo ("", -1), TraCI None: none
-                r = row_of.get(res[0], -1) if res else -1
-                leader[j] = r
-                gap[j] = res[1] + min_gap[rows[j]] if r >= 0 else np.inf
-        st.leader[rows] = leader
-        st.gap[rows] = gap
-        st.leader_speed[rows] = np.where(leader >= 0, st.speed[leader], np.nan)
+            L = self.lanes
+            _k.pose_into(rows, st.lane[rows], pos, self._length, L.key, L.px, L.py,
+                         L.seg_heading, L.seg_curvature, L.shape_scale, st.x, st.y,
+                         st.heading, st.curvature)
         return st
 
     def push(self, speed: np.ndarray) -> None:
@@ -415,14 +407,11 @@ class SumoBridge:
         st = self.state
         set_speed = self._set_speed
         ids = self.ids
-        speed = np.where(st.wrecked, 0.0, speed)  # wrecks stay put
         # SUMO keeps a commanded speed until the next command: send only what changed
-        act = np.flatnonzero(st.active & ((speed != self._sent) | self._fresh))
-        for r, v in zip(act.tolist(), speed[act].tolist()):
+        act, val = _k.push_select(np.asarray(speed, np.float64), st.active, st.wrecked,
+                                  self._sent, self._fresh, st.speed)
+        for r, v in zip(act.tolist(), val.tolist()):
             set_speed(ids[r], v)
-        self._sent[act] = speed[act]
-        self._fresh[act] = False
-        st.speed[st.active] = speed[st.active]
 
     def command(self, row: int, speed: float) -> None:
         """Command one vehicle's speed (a scripted vehicle in cfm mode)."""

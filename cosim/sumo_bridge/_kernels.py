@@ -1,0 +1,146 @@
+"""Compiled (numba) kernels of the bridge's per-step bookkeeping.
+
+``pull`` reads three things from SUMO per step - the lane-ordered vehicle lists, every lane
+position, the leader of each lane's front-most vehicle - and derives the rest of the fleet state
+from them: lane changes, acceleration, the in-lane leaders and gaps, the leader speeds and the
+pose (x, y, heading, curvature) from the lane shapes. Done in numpy that derivation is ~40 small
+array expressions (~1 us of call overhead each at 150 vehicles; the pose alone was ~90 us per
+step); here it is one loop over the vehicles. :func:`pose_reference` /
+:meth:`cosim.sumo_bridge.geometry.LaneTable.pose` is the numpy reference the tests compare with.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numba import njit
+
+_BIG = 1.0e7  # m, as cosim.sumo_bridge.geometry._BIG (lane key offset)
+
+
+@njit(cache=True)
+def _point(lane, pos, key, px, py, seg_heading, shape_scale):
+    k = lane * _BIG + max(pos, 0.0) * shape_scale[lane]
+    j = np.searchsorted(key, k, side="right") - 1
+    d = k - key[j]
+    h = seg_heading[j]
+    return px[j] + d * math.cos(h), py[j] + d * math.sin(h), j
+
+
+@njit(cache=True)
+def pose_into(rows, lanes, pos, length, key, px, py, seg_heading, seg_curvature, shape_scale,
+              x, y, heading, curvature):
+    """Front-bumper x, y (m), body heading (rad) and lane curvature (1/m) of vehicles on
+    ``lanes`` at lane positions ``pos``, written to row ``rows[i]`` of the (n,) outputs.
+    Same rule as :meth:`LaneTable.pose` (chord from the rear point ``length`` behind)."""
+    for i in range(rows.size):
+        r = rows[i]
+        xf, yf, j = _point(lanes[i], pos[i], key, px, py, seg_heading, shape_scale)
+        ln = length[r]
+        h = seg_heading[j]
+        if ln > 0.0:
+            xb, yb, _ = _point(lanes[i], pos[i] - ln, key, px, py, seg_heading, shape_scale)
+            dx = xf - xb
+            dy = yf - yb
+            if math.hypot(dx, dy) >= 0.5:
+                h = math.atan2(dy, dx)
+        x[r] = xf
+        y[r] = yf
+        heading[r] = h
+        curvature[r] = seg_curvature[j]
+
+
+@njit(cache=True)
+def pull_update(rows, nonempty, counts, pos, speed_read, read_speed, front_leader, front_gap,
+                t, dt, lane_edge, index_in_edge, veh_length, min_gap,
+                pending, active, lane, last_lane_change, st_pos, speed, accel, prev_speed,
+                leader, gap, leader_speed):
+    """Fleet state from one pull's SUMO readings, in place.
+
+    Parameters
+    ----------
+    rows : (m,) int64
+        Row of each vehicle, lane by lane, back to front within a lane.
+    nonempty, counts : (k,) int64
+        The lanes that hold vehicles (indices into the lane table) and how many each.
+    pos : (m,) float64, m
+        Lane positions (front bumper), in the order of ``rows``.
+    speed_read : (m,) float64, m/s
+        SUMO's speeds when ``read_speed`` (cfm); ignored otherwise (the engine's speeds stand).
+    front_leader, front_gap : (k,) int64 / float64
+        Leader row of each lane's front-most vehicle (-1 none) and SUMO's gap to it (m, minGap
+        not included).
+    t, dt : float, s
+        Time now; time since the last pull (the acceleration is the speed change over it).
+    """
+    m = rows.size
+    start = 0
+    for li in range(nonempty.size):
+        ln = nonempty[li]
+        for q in range(start, start + counts[li]):
+            r = rows[q]
+            pending[r] = False
+            active[r] = True
+            prev = lane[r]
+            # a lane change keeps the edge and changes the lane index
+            if (prev >= 0 and prev != ln and lane_edge[prev] == lane_edge[ln]
+                    and index_in_edge[prev] != index_in_edge[ln]):
+                last_lane_change[r] = t
+            lane[r] = ln
+            st_pos[r] = pos[q]
+            if read_speed:
+                speed[r] = speed_read[q]
+            accel[r] = (speed[r] - prev_speed[r]) / dt
+            prev_speed[r] = speed[r]
+        start += counts[li]
+    start = 0
+    for li in range(nonempty.size):
+        end = start + counts[li] - 1
+        for q in range(start, end):
+            r = rows[q]
+            nxt = rows[q + 1]
+            leader[r] = nxt
+            gap[r] = pos[q + 1] - veh_length[nxt] - pos[q]
+            leader_speed[r] = speed[nxt]
+        r = rows[end]
+        f = front_leader[li]
+        leader[r] = f
+        if f >= 0:
+            gap[r] = front_gap[li] + min_gap[r]
+            leader_speed[r] = speed[f]
+        else:
+            gap[r] = np.inf
+            leader_speed[r] = np.nan
+        start = end + 1
+    return m
+
+
+def pose_reference(table, lanes: np.ndarray, pos: np.ndarray, length: np.ndarray):
+    """The numpy reference of :func:`pose_into` (``LaneTable.pose``)."""
+    return table.pose(lanes, pos, length)
+
+
+@njit(cache=True)
+def push_select(speed, active, wrecked, sent, fresh, st_speed):
+    """The rows whose commanded speed must be (re)sent, and the speeds (m/s) to send.
+
+    Wrecks get 0; a row is sent when its speed differs from the last one sent or its vehicle
+    is new. Updates ``sent``, ``fresh`` and the active rows of ``st_speed`` in place.
+    """
+    n = speed.size
+    act = np.empty(n, np.int64)
+    val = np.empty(n)
+    c = 0
+    for r in range(n):
+        if not active[r]:
+            continue
+        v = 0.0 if wrecked[r] else speed[r]
+        if v != sent[r] or fresh[r]:
+            act[c] = r
+            val[c] = v
+            c += 1
+            sent[r] = v
+            fresh[r] = False
+        st_speed[r] = v
+    return act[:c], val[:c]

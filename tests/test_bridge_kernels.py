@@ -1,0 +1,58 @@
+"""The bridge's compiled kernels against their numpy references (no SUMO needed)."""
+
+import numpy as np
+
+from cosim.sumo_bridge import _kernels as k
+from cosim.sumo_bridge.geometry import read_lanes
+
+
+def test_pose_kernel_equals_lane_table_pose(ring_net):
+    table = read_lanes(ring_net)
+    rng = np.random.default_rng(3)
+    m = 400
+    lanes = rng.integers(0, len(table.ids), m)
+    # positions over the whole lane, a little outside it, and exactly at its ends
+    pos = rng.uniform(-2.0, 1.02, m) * table.length[lanes]
+    pos[:5] = 0.0
+    pos[5:10] = table.length[lanes[5:10]]
+    length = rng.choice([0.0, 0.3, 4.5, 12.0], m)
+    rows = rng.permutation(m).astype(np.int64)
+    out = [np.full(m, np.nan) for _ in range(4)]
+    veh_len = np.empty(m)
+    veh_len[rows] = length
+    k.pose_into(rows, lanes.astype(np.int64), pos, veh_len, table.key, table.px, table.py,
+                table.seg_heading, table.seg_curvature, table.shape_scale, *out)
+    ref = table.pose(lanes, pos, length)
+    for got, want in zip(out, ref):
+        np.testing.assert_allclose(got[rows], want, rtol=1e-12, atol=1e-9)
+
+
+def test_pull_update_leaders_gaps_and_lane_changes():
+    # two lanes of one edge (0, 1) and one of another edge (2); rows in lane order
+    lane_edge = np.array([0, 0, 1], np.int64)
+    index_in_edge = np.array([0, 1, 0], np.int64)
+    n = 6
+    veh_len = np.full(n, 4.0)
+    min_gap = np.full(n, 2.0)
+    st = dict(pending=np.ones(n, bool), active=np.zeros(n, bool), lane=np.array([1, 0, -1, 2, 0, 0]),
+              last_lane_change=np.full(n, -np.inf), st_pos=np.zeros(n), speed=np.arange(n, dtype=float),
+              accel=np.zeros(n), prev_speed=np.zeros(n), leader=np.full(n, -9), gap=np.zeros(n),
+              leader_speed=np.zeros(n))
+    rows = np.array([0, 1, 4, 3, 5], np.int64)  # lane 0: 0, 1, 4; lane 2: 3, 5
+    nonempty = np.array([0, 2], np.int64)
+    counts = np.array([3, 2], np.int64)
+    pos = np.array([10.0, 30.0, 50.0, 5.0, 20.0])
+    speed_read = np.array([1.0, 2.0, 3.0, 4.0, 5.0])
+    k.pull_update(rows, nonempty, counts, pos, speed_read, True, np.array([3, -1], np.int64),
+                  np.array([7.0, -1.0]), 12.0, 0.5, lane_edge, index_in_edge, veh_len, min_gap,
+                  *st.values())
+    assert st["active"][rows].all() and not st["pending"][rows].any()
+    # row 0 moved lane 1 -> 0 (same edge: a lane change); row 3 moved edge 1 -> 2 (not one)
+    assert st["last_lane_change"][0] == 12.0
+    assert np.isneginf(st["last_lane_change"][[1, 3, 4, 5]]).all()
+    np.testing.assert_array_equal(st["leader"][[0, 1, 4, 3, 5]], [1, 4, 3, 5, -1])
+    np.testing.assert_allclose(st["gap"][[0, 1, 4, 3]], [16.0, 16.0, 9.0, 11.0])
+    assert np.isinf(st["gap"][5]) and np.isnan(st["leader_speed"][5])
+    np.testing.assert_allclose(st["leader_speed"][[0, 1, 4, 3]], [2.0, 3.0, 4.0, 5.0])
+    np.testing.assert_allclose(st["accel"][[0, 1, 4, 3, 5]], np.array([1.0, 2, 3, 4, 5]) / 0.5)
+    assert st["leader"][2] == -9  # rows not on the network are left alone
