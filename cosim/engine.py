@@ -271,34 +271,39 @@ class Engine:
         every = 1 if self.needs_state_every_step else max(
             1, int(round(sc.output.headway_every / sc.step_length)))
         last_bar = 0
+        none = np.zeros(0, np.int64)
+        dil = sc.mode == "dil"
+        tracing = self.trace_rows.size > 0
+        aftermath = self.aftermath
+        env = self.env
+        step, pull, observe = bridge.step, bridge.pull, self._observe
+        drive = self._drive if dil else self._apply_scripts
         for k in range(n_steps):
-            collisions = bridge.step()
-            self.t = bridge.t
+            collisions = step()
+            t = self.t = bridge.t
             self.steps_done += 1
-            self._collided_now = np.zeros(0, np.int64)
-            if self.steps_done > 1:  # the first step only inserts the fleet
-                events = self.aftermath.on_collisions(collisions, self.t)
+            self._collided_now = none
+            if collisions and self.steps_done > 1:  # the first step only inserts the fleet
+                events = aftermath.on_collisions(collisions, t)
                 if events:
                     self._record_crashes(events)
-            _, back = self.aftermath.update(self.t)
+            _, back = aftermath.update(t)
             if back.size:
                 self._reset_rows(back)
-            env = self.env
-            while env.peek() <= self.t:  # SimPy events due by now (radio, distraction, ...)
+            while env.peek() <= t:  # SimPy events due by now (radio, distraction, ...)
                 env.step()
-            if every == 1 or k % every == 0:
-                bridge.pull()
-            if self.sc.mode == "dil":
-                self._drive()
-            elif self.scripts:
-                self._apply_scripts()
-            if every == 1 or k % every == 0:
-                self._observe(k)
-            if self.trace_rows.size:
+            sampled = every == 1 or k % every == 0
+            if sampled:
+                pull()
+            if dil or self.scripts:
+                drive()
+            if sampled:
+                observe(k)
+            if tracing:
                 self._trace()
-            if bar is not None and int(self.t) > last_bar:
-                bar.update(int(self.t) - last_bar)
-                last_bar = int(self.t)
+            if bar is not None and int(t) > last_bar:
+                bar.update(int(t) - last_bar)
+                last_bar = int(t)
 
     def _place(self, placement: list[tuple[str, float, float]]) -> None:
         if len(placement) != self.pop.n:
