@@ -45,16 +45,40 @@ class RadioMetrics:
         self.inv_bin = 1.0 / params.distance_bin
         self.dist_hist = np.zeros(2 * self.n_dist, dtype=np.int64)  # [2*bin + delivered]
         self.gap_hist = np.zeros(self.n_gap + 2, dtype=np.int64)  # index = gap in periods
-        self.broadcasts = 0
-        self.attempted = 0
-        self.delivered = 0
+        # totals [broadcasts, attempted, delivered] in one array (the compiled kernels update it)
+        self.counts = np.zeros(3, dtype=np.int64)
         self.err_count = np.zeros(self.n_age, dtype=np.int64)
-        self.err_pos_sum = np.zeros(self.n_age)
-        self.err_pos_sq = np.zeros(self.n_age)
-        self.err_pos_max = np.zeros(self.n_age)
-        self.err_speed_sum = np.zeros(self.n_age)
-        self.err_speed_sq = np.zeros(self.n_age)
-        self.err_speed_max = np.zeros(self.n_age)
+        # rows: position sum, sum of squares, max; speed sum, sum of squares, max
+        self.err_f = np.zeros((6, self.n_age))
+        (self.err_pos_sum, self.err_pos_sq, self.err_pos_max, self.err_speed_sum,
+         self.err_speed_sq, self.err_speed_max) = self.err_f
+
+    @property
+    def broadcasts(self) -> int:
+        """messages sent"""
+        return int(self.counts[0])
+
+    @broadcasts.setter
+    def broadcasts(self, value: int) -> None:
+        self.counts[0] = value
+
+    @property
+    def attempted(self) -> int:
+        """packet-receiver pairs within range"""
+        return int(self.counts[1])
+
+    @attempted.setter
+    def attempted(self, value: int) -> None:
+        self.counts[1] = value
+
+    @property
+    def delivered(self) -> int:
+        """packet-receiver pairs delivered"""
+        return int(self.counts[2])
+
+    @delivered.setter
+    def delivered(self, value: int) -> None:
+        self.counts[2] = value
 
     def add_links(self, d2: np.ndarray, delivered: np.ndarray) -> None:
         """Count attempted links at squared distances ``d2`` (k,) m^2 and which were delivered."""

@@ -26,11 +26,25 @@ Timing (our choices, documented for the README):
   come from an SFC64 generator seeded once from the ``rng`` passed in (SFC64 is about twice as
   fast as PCG64 here): the same ``rng`` state gives the same phases and receptions. With the
   constant model one byte per link decides (exactly: a byte equal to floor(256 PER) draws a
-  second uniform for the fractional part).
-- Neighbour search: a Verlet list of pairs within ``comm_range + skin``, rebuilt (k-d tree, or
-  a dense distance matrix for small fleets) when any vehicle has moved more than skin / 2 since
-  the last build or the set of active vehicles changed; per batch only the listed pairs are
-  tested, so the cost is linear in the number of pairs within range.
+  second uniform for the fractional part). The k bytes of a batch (``Generator.bytes(k)``,
+  produced 5x cheaper from ``bit_generator.random_raw``: ``_loss_bytes``) go to the k directed
+  in-range links in a canonical order: all pairs (a, b), a < b by row, in lexicographic order,
+  first every a -> b link, then every b -> a link; then one ``random()`` per tied byte, in link
+  order. The nakagami model draws one ``random()`` per link in the same order. Because the
+  order is canonical, the receptions do not depend on the neighbour search, the Verlet skin or
+  when the list is rebuilt. (Round 4 sorted the pair list: the k-d tree's order was not
+  canonical.)
+- Neighbour search: a Verlet list of pairs within ``comm_range + skin``, rebuilt when any
+  vehicle has moved more than skin / 2 since the last build or the set of active vehicles
+  changed; per batch only the listed pairs are tested, so the cost is linear in the number of
+  pairs within range. Compiled backend: a cell list in :mod:`cosim.network._kernels`; numpy
+  reference: k-d tree, or a dense distance matrix for small fleets.
+
+Backends: ``backend="numba"`` (default) runs each stage as one compiled kernel
+(:mod:`cosim.network._kernels`): ``set_truth`` also does the Verlet check and the range test
+of the next batch (the truth does not change between the two), a batch is one kernel call
+(plus one for tied bytes), ``estimate`` and ``record_tracking_error`` one each.
+``backend="numpy"`` is the readable reference (the same results: tests/network/test_kernels.py).
 
 Tracking:
 
@@ -54,6 +68,7 @@ import numpy as np
 import simpy
 from scipy.spatial import cKDTree
 
+from cosim.network import _kernels
 from cosim.network.bsm import BSM_DTYPE, msg_cnt, sec_mark
 from cosim.network.estimator import extrapolate
 from cosim.network.loss import delivery_probability
@@ -68,6 +83,18 @@ DENSE_MAX_N = 16
 a k-d tree (``benchmarks/bench_radio.py``: the k-d tree wins from 50 vehicles on)."""
 
 _FIELDS = ("x", "y", "speed", "accel", "heading", "yaw_rate")
+"""Rows of the (6, n) truth array and of the (6, K, n) message buffer."""
+
+_EMPTY_U8 = np.zeros(0, dtype=np.uint8)
+_EMPTY_F = np.zeros(0)
+
+
+def _f64(a: Any, n: int) -> np.ndarray:
+    """(n,) C-contiguous float64 view or copy of an array (scalars broadcast)."""
+    a = np.asarray(a, dtype=np.float64)
+    if a.shape != (n,):
+        a = np.broadcast_to(a, (n,))
+    return np.ascontiguousarray(a)
 
 
 class TrackEstimate(NamedTuple):
@@ -113,6 +140,8 @@ class Radio:
         How the Verlet list is built ("auto": dense up to ``DENSE_MAX_N`` vehicles).
     skin : float, m
         Verlet skin (performance only; results do not depend on it).
+    backend : {"numba", "numpy"}
+        Compiled kernels (default) or the numpy reference; same results.
     """
 
     def __init__(
@@ -127,6 +156,7 @@ class Radio:
         step: float | None = None,
         neighbour_search: Literal["auto", "kdtree", "dense"] = "auto",
         skin: float = 30.0,
+        backend: Literal["numba", "numpy"] = "numba",
     ):
         if n < 1:
             raise ValueError(f"n = {n!r} is invalid: must be at least 1")
@@ -137,6 +167,11 @@ class Radio:
             )
         if not skin > 0:
             raise ValueError(f"skin = {skin!r} is invalid: must be > 0 m")
+        if backend not in ("numba", "numpy"):
+            raise ValueError(
+                f"backend = {backend!r} is invalid: must be one of 'numba', 'numpy'"
+            )
+        self.backend = backend
         self.env = env
         self.params = params
         self.n = n = int(n)
@@ -167,8 +202,7 @@ class Radio:
         self.width = np.broadcast_to(np.asarray(width, dtype=np.float64), (n,)).copy()
         # per-sender buffer of the last K messages, (K, n), row = slot mod K: the truth snapshot
         # the message was derived from (fields + its time t_ref) and the slot (-1 = empty)
-        self.buf = {f: np.zeros((self.K, n)) for f in _FIELDS}
-        self.buf_flat = {f: a.reshape(-1) for f, a in self.buf.items()}
+        self.buf = np.zeros((6, self.K, n))
         self.buf_tref = np.zeros((self.K, n))
         self.buf_slot = np.full((self.K, n), -1, dtype=np.int64)
         # last slot received, [host, sender]
@@ -176,16 +210,18 @@ class Radio:
         self._last_rx_flat = self.last_rx.reshape(-1)
         # truth of the last SUMO step
         self.t_truth: float | None = None
-        self.truth = {f: np.zeros(n) for f in _FIELDS}
+        self.truth = np.zeros((6, n))
         self.active = np.zeros(n, dtype=bool)
         # loss draws: bytes below _lo are lost, above _lo delivered, equal: uniform < _frac lost
         self._lo = int(math.floor(256.0 * params.per))
         self._frac = 256.0 * params.per - self._lo
+        self._raw = self.rng.bit_generator.random_raw
+        self._pending_half: np.ndarray | None = None
         # Verlet neighbour list
         self.neighbour_search = neighbour_search
         self.skin = float(skin)
-        self._pa = np.zeros(0, dtype=np.intp)
-        self._pb = np.zeros(0, dtype=np.intp)
+        self._pa = np.zeros(0, dtype=np.int64)
+        self._pb = np.zeros(0, dtype=np.int64)
         self._flat_ab = np.zeros(0, dtype=np.intp)
         self._flat_ba = np.zeros(0, dtype=np.intp)
         self._xb = np.zeros(n)
@@ -195,6 +231,23 @@ class Radio:
         self.rebuilds = 0
         self.batches = 0
         self.stats = RadioMetrics(params)
+        # compiled backend: in-range pairs of the next batch (filled by set_truth), scratch
+        self._comm2 = params.comm_range * params.comm_range
+        self._half2 = (0.5 * self.skin) ** 2
+        self._in_a = np.zeros(0, dtype=np.int64)
+        self._in_b = np.zeros(0, dtype=np.int64)
+        self._in_d2 = np.zeros(0)
+        self._ties = np.zeros(0, dtype=np.int64)
+        self._m_in = 0
+        self._n_snd_sub = np.zeros(self.sub, dtype=np.int64)
+        self._nakagami = params.loss_model == "nakagami"
+        self._fading2 = params.fading_range * params.fading_range
+        self._cs = params.estimator == "constant_speed"
+        if backend == "numba":
+            self.set_truth = self._set_truth_numba  # type: ignore[method-assign]
+            self.estimate = self._estimate_numba  # type: ignore[method-assign]
+            self._batch = self._batch_numba  # type: ignore[method-assign]
+            self.record_tracking_error = self._record_numba  # type: ignore[method-assign]
         self.process = env.process(self._run())
 
     # ------------------------------------------------------------------ engine interface
@@ -217,19 +270,17 @@ class Radio:
         """
         self.t_truth = float(t)
         tr = self.truth
-        for f, a in zip(_FIELDS, (x, y, speed, accel, heading, yaw_rate)):
+        for f, a in enumerate((x, y, speed, accel, heading, yaw_rate)):
             np.copyto(tr[f], a)
         np.copyto(self.active, active)
-        total = tr["x"] + tr["y"]
-        total += tr["speed"]
-        total += tr["accel"]
-        total += tr["heading"]
-        total += tr["yaw_rate"]
+        total = tr[0] + tr[1]
+        total += tr[2]
+        total += tr[3]
+        total += tr[4]
+        total += tr[5]
         self.active &= np.isfinite(total)
         if not self.active.all():
-            off = ~self.active
-            for a in tr.values():
-                a[off] = 0.0
+            tr[:, ~self.active] = 0.0
 
     def reset_rows(self, rows: np.ndarray | list[int]) -> None:
         """Forget everything rows heard and everything heard from them (a re-inserted vehicle)."""
@@ -273,8 +324,8 @@ class Radio:
         valid = self.buf_slot.reshape(-1).take(idx) == slot
         valid &= heard
         valid &= age <= p.track_timeout
-        b = self.buf_flat
-        src = [b[f].take(idx) for f in _FIELDS]
+        b = self.buf.reshape(6, -1)
+        src = [b[f].take(idx) for f in range(6)]
         tref = self.buf_tref.reshape(-1).take(idx)
         if p.estimator == "constant_speed":
             sent = extrapolate(*src, t_tx - tref, max_curvature=p.max_curvature)
@@ -339,7 +390,7 @@ class Radio:
         idx = (slot % self.K) * self.n + targets
         ok = (slot >= 0) & (self.buf_slot.reshape(-1)[idx] == slot)
         t_tx = self.t0 + self.phase[targets] + slot * self.params.period
-        src = [self.buf_flat[f][idx] for f in _FIELDS]
+        src = [self.buf[f].reshape(-1)[idx] for f in range(6)]
         st = extrapolate(
             *src, t_tx - self.buf_tref.reshape(-1)[idx], max_curvature=self.params.max_curvature
         )
@@ -362,6 +413,126 @@ class Radio:
         keep = est.valid
         return cand[keep], TrackEstimate(*(a[keep] for a in est))
 
+    # ------------------------------------------------------------------ compiled backend
+    def _set_truth_numba(
+        self,
+        t: float,
+        x: np.ndarray,
+        y: np.ndarray,
+        speed: np.ndarray,
+        accel: np.ndarray,
+        heading: np.ndarray,
+        yaw_rate: np.ndarray,
+        active: np.ndarray,
+    ) -> None:
+        """:meth:`set_truth` in one kernel, which also range-tests the pairs of the next batch."""
+        n = self.n
+        on = np.asarray(active, dtype=np.bool_)
+        if on.shape != (n,):
+            on = np.broadcast_to(on, (n,))
+        self.t_truth = float(t)
+        m = _kernels.set_truth(
+            _f64(x, n), _f64(y, n), _f64(speed, n), _f64(accel, n), _f64(heading, n),
+            _f64(yaw_rate, n), np.ascontiguousarray(on), self.sub_index, self.truth,
+            self.active, self._n_snd_sub, self._rebuild, self._xb, self._yb, self._active_b,
+            self._half2, self._pa, self._pb, self._comm2, self._in_a, self._in_b, self._in_d2)
+        if m < 0:
+            self._build_neighbours_numba()
+            m = _kernels.range_pairs(self.truth, self._pa, self._pb, self._comm2, self._in_a,
+                                     self._in_b, self._in_d2)
+        self._m_in = m
+
+    def _build_neighbours_numba(self) -> None:
+        pa, pb = _kernels.build_pairs(self.truth[0], self.truth[1], self.active,
+                                      self.params.comm_range + self.skin)
+        self._pa, self._pb = pa, pb
+        if self._in_a.size < pa.size:
+            cap = max(pa.size, 2 * self._in_a.size)
+            self._in_a = np.zeros(cap, dtype=np.int64)
+            self._in_b = np.zeros(cap, dtype=np.int64)
+            self._in_d2 = np.zeros(cap)
+            self._ties = np.zeros(2 * cap, dtype=np.int64)
+        np.copyto(self._xb, self.truth[0])
+        np.copyto(self._yb, self.truth[1])
+        np.copyto(self._active_b, self.active)
+        self._rebuild = False
+        self.rebuilds += 1
+
+    def _batch_numba(self, j: int) -> None:
+        """:meth:`_batch` as one kernel call (two when a loss byte ties the threshold)."""
+        self.batches += 1
+        if self.t_truth is None:
+            return
+        sub = self.sub
+        sb = j % sub
+        if self._n_snd_sub[sb] == 0:
+            return
+        g = j // sub
+        m = self._m_in
+        k = 2 * m
+        lossbytes, uni = _EMPTY_U8, _EMPTY_F
+        if k:
+            if self._nakagami:
+                uni = self.rng.random(k)
+            else:
+                lossbytes = self._loss_bytes(k)
+        st = self.stats
+        sample = self.batches % self.params.metrics_every == 0
+        nt = _kernels.batch(
+            g, g % self.K, sb, sub != 1, self.active, self.sub_index, self.truth, self.t_truth,
+            self.buf, self.buf_tref, self.buf_slot, self._in_a, self._in_b, self._in_d2, m,
+            lossbytes, self._lo, self._nakagami, uni, self.params.per, self._fading2,
+            self._last_rx_flat, self.n, st.counts, sample, st.dist_hist, st.gap_hist,
+            st.inv_bin, st.n_dist, st.n_gap, self._ties)
+        if nt:
+            _kernels.ties(
+                self._ties, nt, self.rng.random(nt), self._frac, g, sb, sub != 1,
+                self.sub_index, self._in_a, self._in_b, self._in_d2, m, self._last_rx_flat,
+                self.n, st.counts, sample, st.dist_hist, st.gap_hist, st.inv_bin, st.n_dist,
+                st.n_gap)
+
+    def _estimate_numba(self, hosts: np.ndarray, targets: np.ndarray, t: float) -> TrackEstimate:
+        """:meth:`estimate` in one kernel call."""
+        hosts = np.ascontiguousarray(hosts, dtype=np.int64)
+        targets = np.ascontiguousarray(targets, dtype=np.int64)
+        if hosts.ndim != 1 or targets.shape != hosts.shape:
+            raise ValueError(
+                f"hosts {hosts.shape} and targets {targets.shape} must be (m,) arrays of one "
+                "length"
+            )
+        m = hosts.shape[0]
+        out = np.empty((8, m))
+        valid = np.empty(m, dtype=np.bool_)
+        p = self.params
+        bad = _kernels.estimate(hosts, targets, float(t), self.last_rx, self.phase, self.buf,
+                                self.buf_tref, self.buf_slot, self.length, p.period, self.t0,
+                                p.track_timeout, self._cs, p.max_curvature, out, valid)
+        if bad >= 0:
+            raise IndexError(
+                f"host {hosts[bad]} / target {targets[bad]} out of range for {self.n} rows"
+            )
+        return TrackEstimate(*out, valid)
+
+    def _record_numba(
+        self,
+        t: float,
+        hosts: np.ndarray,
+        targets: np.ndarray,
+        true_x: np.ndarray,
+        true_y: np.ndarray,
+        true_speed: np.ndarray,
+        est: TrackEstimate | None = None,
+    ) -> None:
+        """:meth:`record_tracking_error` in one kernel call."""
+        if est is None:
+            est = self.estimate(hosts, targets, t)
+        m = est.valid.shape[0]
+        st = self.stats
+        _kernels.tracking_errors(
+            _f64(est.x, m), _f64(est.y, m), _f64(est.speed, m), _f64(est.age, m),
+            np.ascontiguousarray(est.valid, dtype=np.bool_), _f64(true_x, m), _f64(true_y, m),
+            _f64(true_speed, m), self.params.period, st.err_count, st.err_f)
+
     # ------------------------------------------------------------------ the process
     def _run(self) -> Generator[simpy.Event, Any, None]:
         j = 0
@@ -375,7 +546,7 @@ class Radio:
 
     def _build_neighbours(self) -> None:
         rows = np.flatnonzero(self.active)
-        x, y = self.truth["x"], self.truth["y"]
+        x, y = self.truth[0], self.truth[1]
         reach = self.params.comm_range + self.skin
         method = self.neighbour_search
         if method == "auto":
@@ -391,8 +562,12 @@ class Radio:
         else:
             tree = cKDTree(np.column_stack((x[rows], y[rows])))
             pairs = tree.query_pairs(reach, output_type="ndarray")
-        pa = rows[pairs[:, 0]].astype(np.intp)
-        pb = rows[pairs[:, 1]].astype(np.intp)
+        pa = rows[pairs[:, 0]].astype(np.int64)
+        pb = rows[pairs[:, 1]].astype(np.int64)
+        # canonical order (a < b, lexicographic): the loss draws do not depend on the search
+        lo_, hi_ = np.minimum(pa, pb), np.maximum(pa, pb)
+        order = np.argsort(lo_ * self.n + hi_, kind="stable")
+        pa, pb = lo_[order], hi_[order]
         self._pa, self._pb = pa, pb
         # flat index into last_rx[host, sender]: row 0 = a -> b (host b), row 1 = b -> a
         self._flat_ab = pb * self.n + pa
@@ -406,17 +581,34 @@ class Radio:
     def _neighbours_current(self) -> bool:
         if self._rebuild or not np.array_equal(self.active, self._active_b):
             return False
-        dx = self.truth["x"] - self._xb
-        dy = self.truth["y"] - self._yb
+        dx = self.truth[0] - self._xb
+        dy = self.truth[1] - self._yb
         dx *= dx
         dy *= dy
         dx += dy
         half = 0.5 * self.skin
         return bool(dx.max() <= half * half)
 
+    def _loss_bytes(self, k: int) -> np.ndarray:
+        """(k,) uint8, exactly ``self.rng.bytes(k)`` at a fifth of its cost.
+
+        ``Generator.bytes(k)`` consumes ceil(k / 4) 32-bit outputs, little-endian; SFC64 hands
+        out each 64-bit output as its low then its high half, keeping the high half for the next
+        32-bit request (``random()`` does not touch it). We draw the 64-bit outputs with
+        ``random_raw`` and keep the pending half ourselves (only bytes and random() are ever
+        drawn from this generator, so its own 32-bit buffer stays empty).
+        """
+        n32 = (k + 3) >> 2
+        pend = self._pending_half
+        need = n32 - (0 if pend is None else 1)
+        w = self._raw((need + 1) >> 1).astype("<u8", copy=False).view("<u4")
+        self._pending_half = w[need:].copy() if need & 1 else None
+        w = w[:need] if pend is None else np.concatenate((pend, w[:need]))
+        return w.view(np.uint8)[:k]
+
     def _lost(self, k: int) -> np.ndarray:
         """(k,) bool: independent Bernoulli(PER) losses, drawn one byte per link."""
-        b = np.frombuffer(self.rng.bytes(k), dtype=np.uint8)
+        b = self._loss_bytes(k)
         lost = b < self._lo
         tie = np.flatnonzero(b == self._lo)
         if tie.size:
@@ -436,14 +628,12 @@ class Radio:
             return
         row = g % self.K
         if self.sub == 1:
-            for f in _FIELDS:
-                self.buf[f][row] = self.truth[f]
+            self.buf[:, row] = self.truth
             self.buf_tref[row] = self.t_truth
             self.buf_slot[row] = np.where(snd_mask, g, -1)
         else:
             s = np.flatnonzero(snd_mask)
-            for f in _FIELDS:
-                self.buf[f][row, s] = self.truth[f][s]
+            self.buf[:, row, s] = self.truth[:, s]
             self.buf_tref[row, s] = self.t_truth
             self.buf_slot[row, s] = g
         self.stats.broadcasts += n_snd
@@ -454,7 +644,7 @@ class Radio:
         pa, pb = self._pa, self._pb
         if pa.size == 0:
             return
-        x, y = self.truth["x"], self.truth["y"]
+        x, y = self.truth[0], self.truth[1]
         dx = x.take(pa)
         dx -= x.take(pb)
         dy = y.take(pa)

@@ -1,0 +1,380 @@
+"""Compiled (numba) kernels of the radio's hot path: one call per stage, explicit loops over rows.
+
+Each kernel reproduces a numpy expression chain of :mod:`cosim.network.radio` (the reference,
+``Radio(..., backend="numpy")``) operation by operation, in the same floating-point order, so
+the two backends give the same receptions, estimates and metrics (tests/network/test_kernels.py:
+integers and booleans exactly, floats within 1e-12 relative; sin/cos/exp may differ by an ulp
+between numpy's and LLVM's implementations).
+
+- :func:`set_truth`: copy the fleet's truth into the (6, n) truth array, activity and finiteness,
+  the Verlet-list validity test and (when the list is still valid) the range test of its pairs:
+  the in-range pairs of the next batch, in the list's (lexicographic) order.
+- :func:`build_pairs`: the Verlet list, all active pairs (a < b) within ``reach``, from a cell
+  list (cells of side ``reach``, linear in the fleet size), sorted lexicographically.
+- :func:`range_pairs`: the range test alone (after a rebuild).
+- :func:`batch`: one broadcast batch: the senders' ring-buffer row, the loss decision of every
+  directed link from the loss bytes (or uniforms), ``last_rx`` updates, the totals and the
+  sampled per-link histograms; links whose byte ties the threshold are returned for
+  :func:`ties`, which finishes them with the uniforms drawn after the bytes.
+- :func:`estimate`: gather each (host, target) track and extrapolate it (constant acceleration
+  or constant speed, constant curvature), NaN where invalid.
+- :func:`tracking_errors`: score estimates against the truth into the age-binned accumulators.
+
+All kernels are ``@numba.njit(cache=True)`` without fastmath or parallel; arguments always have
+the same dtypes (float64, int64, int32 for ``last_rx``, uint8 for the loss bytes, bool).
+"""
+
+from __future__ import annotations
+
+import math
+
+import numba
+import numpy as np
+
+_TINY = 1e-300  # same guard as cosim.network.estimator
+
+
+@numba.njit(cache=True)
+def _extrapolate1(x, y, v, a, h, w, dt, constant_speed, max_curvature, out, col):
+    """Scalar :func:`cosim.network.estimator.extrapolate`; writes rows 0..5 of ``out[:, col]``."""
+    if constant_speed:
+        v_end = v + 0.0 * dt
+        s = v * dt
+        a_out = a + 0.0 * dt
+    else:
+        v_lin = a * dt + v
+        stopped = v_lin <= 0.0 and a <= 0.0
+        v_end = v_lin if v_lin >= 0.0 else 0.0
+        if v_lin != v_lin:
+            v_end = v_lin
+        if stopped:
+            s = v * v / max(-2.0 * a, _TINY)
+            a_out = 0.0
+        else:
+            s = (v + v_end) * (0.5 * dt)
+            a_out = a
+    kappa = w / v if v > 0.0 else 0.0
+    if kappa > max_curvature:
+        kappa = max_curvature
+    if kappa < -max_curvature:
+        kappa = -max_curvature
+    half = kappa * s * 0.5
+    sinc = math.sin(half) / half if half != 0.0 else 1.0
+    if half != half:
+        sinc = half
+    chord = s * sinc
+    ang = h + half
+    out[0, col] = x + chord * math.cos(ang)
+    out[1, col] = y + chord * math.sin(ang)
+    out[2, col] = v_end
+    out[3, col] = a_out
+    out[4, col] = ang + half
+    out[5, col] = kappa * v_end
+
+
+@numba.njit(cache=True)
+def range_pairs(truth, pa, pb, comm2, in_a, in_b, in_d2):
+    """In-range pairs of the Verlet list: writes them to in_a, in_b, in_d2; returns the count."""
+    m = 0
+    for q in range(pa.shape[0]):
+        a = pa[q]
+        b = pb[q]
+        dx = truth[0, a] - truth[0, b]
+        dy = truth[1, a] - truth[1, b]
+        d2 = dx * dx + dy * dy
+        if d2 <= comm2:
+            in_a[m] = a
+            in_b[m] = b
+            in_d2[m] = d2
+            m += 1
+    return m
+
+
+@numba.njit(cache=True)
+def set_truth(x, y, v, a, h, w, on, sub_index, truth, active, n_snd_sub, force, xb, yb,
+              active_b, half2, pa, pb, comm2, in_a, in_b, in_d2):
+    """Store the truth and prepare the next batch.
+
+    Rows with ``on`` False or a non-finite field become inactive and their truth 0 (as the
+    reference). Counts the active senders per sub-batch into ``n_snd_sub``. Returns the number
+    of in-range pairs (written to in_a, in_b, in_d2), or -1 when the Verlet list must be
+    rebuilt first (``force``, the active set changed, or a row moved more than half the skin).
+    """
+    n = truth.shape[1]
+    changed = force
+    for s in range(n_snd_sub.shape[0]):
+        n_snd_sub[s] = 0
+    for i in range(n):
+        total = x[i] + y[i]
+        total += v[i]
+        total += a[i]
+        total += h[i]
+        total += w[i]
+        act = on[i] and math.isfinite(total)
+        if act:
+            truth[0, i] = x[i]
+            truth[1, i] = y[i]
+            truth[2, i] = v[i]
+            truth[3, i] = a[i]
+            truth[4, i] = h[i]
+            truth[5, i] = w[i]
+            n_snd_sub[sub_index[i]] += 1
+        else:
+            for f in range(6):
+                truth[f, i] = 0.0
+        active[i] = act
+        if act != active_b[i]:
+            changed = True
+    if changed:
+        return -1
+    for i in range(n):
+        dx = truth[0, i] - xb[i]
+        dy = truth[1, i] - yb[i]
+        if dx * dx + dy * dy > half2:
+            return -1
+    return range_pairs(truth, pa, pb, comm2, in_a, in_b, in_d2)
+
+
+@numba.njit(cache=True)
+def build_pairs(x, y, active, reach):
+    """All active pairs (a, b), a < b, within ``reach`` (m), sorted by (a, b): (p,) int64 twice.
+
+    Cell list with cells of side ``reach``: each row looks at the 3 x 3 cells around its own.
+    """
+    rows = np.flatnonzero(active)
+    m = rows.shape[0]
+    if m < 2:
+        return np.zeros(0, np.int64), np.zeros(0, np.int64)
+    inv = 1.0 / reach
+    xmin = x[rows[0]]
+    ymin = y[rows[0]]
+    for r in rows:
+        xmin = min(xmin, x[r])
+        ymin = min(ymin, y[r])
+    cx = np.empty(m, np.int64)
+    cy = np.empty(m, np.int64)
+    mx = 0
+    my = 0
+    for i in range(m):
+        r = rows[i]
+        cx[i] = np.int64(math.floor((x[r] - xmin) * inv))
+        cy[i] = np.int64(math.floor((y[r] - ymin) * inv))
+        mx = max(mx, cx[i])
+        my = max(my, cy[i])
+    ny = my + 1
+    key = cx * ny + cy
+    order = np.argsort(key, kind="mergesort")
+    sk = key[order]
+    srow = rows[order]
+    reach2 = reach * reach
+    cap = 8 * m
+    pa = np.empty(cap, np.int64)
+    pb = np.empty(cap, np.int64)
+    tmp = np.empty(m, np.int64)
+    p = 0
+    for i in range(m):
+        a = rows[i]
+        xa = x[a]
+        ya = y[a]
+        c = 0
+        for ddx in range(-1, 2):
+            ix = cx[i] + ddx
+            if ix < 0 or ix > mx:
+                continue
+            for ddy in range(-1, 2):
+                iy = cy[i] + ddy
+                if iy < 0 or iy > my:
+                    continue
+                kk = ix * ny + iy
+                lo = np.searchsorted(sk, kk)
+                hi = np.searchsorted(sk, kk, side="right")
+                for q in range(lo, hi):
+                    b = srow[q]
+                    if b > a:
+                        dx = xa - x[b]
+                        dy = ya - y[b]
+                        if dx * dx + dy * dy <= reach2:
+                            tmp[c] = b
+                            c += 1
+        if c == 0:
+            continue
+        cand = np.sort(tmp[:c])
+        if p + c > cap:
+            while p + c > cap:
+                cap *= 2
+            pa2 = np.empty(cap, np.int64)
+            pb2 = np.empty(cap, np.int64)
+            pa2[:p] = pa[:p]
+            pb2[:p] = pb[:p]
+            pa = pa2
+            pb = pb2
+        for q in range(c):
+            pa[p] = a
+            pb[p] = cand[q]
+            p += 1
+    return pa[:p].copy(), pb[:p].copy()
+
+
+@numba.njit(cache=True)
+def _account(ok, sender_host_d2, g, last_rx, host, sender, n, counts, sample, dist_hist,
+             gap_hist, inv_bin, n_dist, n_gap):
+    """One attempted directed link: totals, last_rx update, sampled histograms."""
+    counts[1] += 1
+    flat = host * n + sender
+    old = last_rx[flat]
+    if ok:
+        counts[2] += 1
+        last_rx[flat] = g
+    if sample:
+        db = np.int64(math.sqrt(sender_host_d2) * inv_bin)
+        if db > n_dist - 1:
+            db = n_dist - 1
+        dist_hist[2 * db + (1 if ok else 0)] += 1
+        if ok and old >= 0:
+            gap = g - old
+            if gap > n_gap + 1:
+                gap = n_gap + 1
+            gap_hist[gap] += 1
+
+
+@numba.njit(cache=True)
+def batch(g, row, sb, sub_mode, active, sub_index, truth, t_truth, buf, buf_tref, buf_slot,
+          in_a, in_b, in_d2, m_in, lossbytes, lo, nakagami, uniforms, per, fading2, last_rx, n,
+          counts, sample, dist_hist, gap_hist, inv_bin, n_dist, n_gap, ties):
+    """Send batch ``g`` (slot) of sub-batch ``sb`` and deliver it; returns the number of ties.
+
+    ``counts`` = [broadcasts, attempted, delivered]. Constant loss: link i (0 <= i < 2 m_in;
+    first all a -> b, then all b -> a, pairs in list order) is lost when ``lossbytes[i] < lo``,
+    delivered when greater; equal bytes are written to ``ties`` (in link order) and left for
+    :func:`ties`. Nakagami: delivered when ``uniforms[i]`` < (1 - per) P_nak(d).
+    """
+    n_rows = active.shape[0]
+    for i in range(n_rows):
+        snd = active[i] and (not sub_mode or sub_index[i] == sb)
+        if snd:
+            counts[0] += 1
+        if snd or not sub_mode:
+            for f in range(6):
+                buf[f, row, i] = truth[f, i]
+            buf_tref[row, i] = t_truth
+            buf_slot[row, i] = g if snd else -1
+    nt = 0
+    for i in range(2 * m_in):
+        q = i if i < m_in else i - m_in
+        sender = in_a[q] if i < m_in else in_b[q]
+        host = in_b[q] if i < m_in else in_a[q]
+        d2 = in_d2[q]
+        if nakagami:
+            if sub_mode and sub_index[sender] != sb:
+                continue
+            u = d2 / fading2
+            ok = uniforms[i] < (1.0 - per) * (math.exp(-3.0 * u) * (1.0 + 3.0 * u + 4.5 * u * u))
+        else:
+            byte = np.int64(lossbytes[i])
+            if byte == lo:  # every tie draws its uniform, attempted or not (as the reference)
+                ties[nt] = i
+                nt += 1
+                continue
+            if sub_mode and sub_index[sender] != sb:
+                continue
+            ok = byte > lo
+        _account(ok, d2, g, last_rx, host, sender, n, counts, sample, dist_hist, gap_hist,
+                 inv_bin, n_dist, n_gap)
+    return nt
+
+
+@numba.njit(cache=True)
+def ties(ties_idx, nt, uniforms, frac, g, sb, sub_mode, sub_index, in_a, in_b, in_d2, m_in,
+         last_rx, n, counts, sample, dist_hist, gap_hist, inv_bin, n_dist, n_gap):
+    """Finish the tied links of :func:`batch`: lost when ``uniforms[j] < frac``."""
+    for j in range(nt):
+        i = ties_idx[j]
+        q = i if i < m_in else i - m_in
+        sender = in_a[q] if i < m_in else in_b[q]
+        host = in_b[q] if i < m_in else in_a[q]
+        if sub_mode and sub_index[sender] != sb:
+            continue
+        ok = not (uniforms[j] < frac)
+        _account(ok, in_d2[q], g, last_rx, host, sender, n, counts, sample, dist_hist, gap_hist,
+                 inv_bin, n_dist, n_gap)
+
+
+@numba.njit(cache=True)
+def estimate(hosts, targets, t, last_rx, phase, buf, buf_tref, buf_slot, length, period, t0,
+             timeout, constant_speed, max_curvature, out, valid):
+    """Each host's estimate of its target at ``t``: out rows x, y, speed, accel, heading,
+    yaw_rate, length, age (8, m); ``valid`` (m,). Returns -1, or the first position of a row
+    index out of range (the caller raises)."""
+    n = last_rx.shape[0]
+    K = buf_slot.shape[0]
+    nan = np.nan
+    tmp = np.empty((6, 1))
+    for i in range(hosts.shape[0]):
+        h = hosts[i]
+        tg = targets[i]
+        if h < 0 or h >= n or tg >= n:
+            return i
+        ok = False
+        age = np.inf
+        r = 0
+        t_tx = 0.0
+        if tg >= 0:
+            slot = np.int64(last_rx[h, tg])
+            if slot >= 0:
+                t_tx = slot * period
+                t_tx += t0
+                t_tx += phase[tg]
+                age = t - t_tx
+                r = slot % K
+                ok = buf_slot[r, tg] == slot and age <= timeout
+        out[7, i] = age
+        valid[i] = ok
+        if not ok:
+            for f in range(7):
+                out[f, i] = nan
+            continue
+        tref = buf_tref[r, tg]
+        if constant_speed:
+            _extrapolate1(buf[0, r, tg], buf[1, r, tg], buf[2, r, tg], buf[3, r, tg],
+                          buf[4, r, tg], buf[5, r, tg], t_tx - tref, False, max_curvature,
+                          tmp, 0)
+            _extrapolate1(tmp[0, 0], tmp[1, 0], tmp[2, 0], tmp[3, 0], tmp[4, 0], tmp[5, 0],
+                          age, True, max_curvature, out, i)
+        else:
+            _extrapolate1(buf[0, r, tg], buf[1, r, tg], buf[2, r, tg], buf[3, r, tg],
+                          buf[4, r, tg], buf[5, r, tg], t - tref, False, max_curvature, out, i)
+        out[6, i] = length[tg]
+    return -1
+
+
+@numba.njit(cache=True)
+def tracking_errors(ex, ey, es, age, valid, tx, ty, ts, period, err_count, err_f):
+    """Accumulate position / speed errors of valid rows by age bin (one period wide).
+
+    ``err_f`` rows: position sum, sum of squares, max; speed sum, sum of squares, max. Sums are
+    formed per call and then added, as the reference's ``np.bincount`` does.
+    """
+    nb = err_count.shape[0]
+    s = np.zeros((4, nb))
+    for i in range(ex.shape[0]):
+        if not valid[i]:
+            continue
+        b = np.int64(age[i] / period)
+        if b < 0:
+            b = 0
+        if b > nb - 1:
+            b = nb - 1
+        pos = math.hypot(ex[i] - tx[i], ey[i] - ty[i])
+        spd = abs(es[i] - ts[i])
+        err_count[b] += 1
+        s[0, b] += pos
+        s[1, b] += pos * pos
+        s[2, b] += spd
+        s[3, b] += spd * spd
+        err_f[2, b] = max(err_f[2, b], pos)
+        err_f[5, b] = max(err_f[5, b], spd)
+    for b in range(nb):
+        err_f[0, b] += s[0, b]
+        err_f[1, b] += s[1, b]
+        err_f[3, b] += s[2, b]
+        err_f[4, b] += s[3, b]
