@@ -17,6 +17,12 @@ left in the current phase is drawn from the renewal process's equilibrium residu
 (attentive: Exp, by memorylessness; distracted: Uniform(0, d_min) with probability d_min/d_mean,
 else d_min + Exp(d_mean - d_min)), so the fleet's distracted share is f from the first step.
 f = 0 means never distracted.
+
+Cost: :meth:`Distraction.update` keeps the earliest phase end of the fleet, so a step at which
+no phase ends is one comparison; the random draws happen only when phases end, in the same
+order as before (one stream, the same numbers whichever driver-model backend runs). The phase
+ends must therefore be changed through the methods (``start_rows``, ``restart_rows``,
+``end_episode``, ``force``), not by writing ``phase_end`` directly.
 """
 
 from __future__ import annotations
@@ -35,9 +41,18 @@ class Distraction:
     params : DriverParams
     rng : numpy.random.Generator
         Used only by this process.
+    distracted : (n,) bool array, optional
+        Buffer to hold the attention state in (e.g. a row of the compiled driver model's state
+        matrix); zeroed here. Default: a new array.
     """
 
-    def __init__(self, n: int, params: DriverParams, rng: np.random.Generator):
+    def __init__(
+        self,
+        n: int,
+        params: DriverParams,
+        rng: np.random.Generator,
+        distracted: np.ndarray | None = None,
+    ):
         self.rng = rng
         self.fraction = float(params.distracted_fraction)
         self.d_min = float(params.distraction_min_duration)
@@ -45,11 +60,20 @@ class Distraction:
         self.a_mean = (
             self.d_mean * (1.0 - self.fraction) / self.fraction if self.fraction > 0 else np.inf
         )
-        self.distracted = np.zeros(n, dtype=bool)
+        if distracted is None:
+            distracted = np.zeros(n, dtype=bool)
+        else:
+            if distracted.shape != (n,) or distracted.dtype != np.bool_:
+                raise ValueError(f"distracted buffer must be ({n},) bool, got "
+                                 f"{distracted.shape} {distracted.dtype}")
+            distracted[:] = False
+        self.distracted = distracted
         """(n,) bool, eyes off the road now"""
         self.phase_end = np.full(n, np.nan)
         """(n,) s, when the current phase ends; NaN until the row is started"""
         self._unstarted = n > 0
+        self.next_end = -np.inf if n > 0 else np.inf
+        """s, earliest phase end of all rows (-inf while some row is not started)"""
 
     def _episode(self, size: int) -> np.ndarray:
         return self.d_min + self.rng.exponential(self.d_mean - self.d_min, size)
@@ -76,11 +100,14 @@ class Distraction:
             left[dis] = res
         self.distracted[rows] = dis
         self.phase_end[rows] = t + left
+        if k:
+            self.next_end = min(self.next_end, float((t + left).min()))
 
     def restart_rows(self, rows: np.ndarray) -> None:
         """Forget ``rows``: they are started afresh (stationary) at the next :meth:`update`."""
         self.phase_end[rows] = np.nan
         self._unstarted = True
+        self.next_end = -np.inf
 
     def end_episode(self, rows: np.ndarray, t: float) -> None:
         """Eyes back on the road at ``t`` for those of ``rows`` that are distracted."""
@@ -88,10 +115,24 @@ class Distraction:
         rows = rows[self.distracted[rows]]
         if rows.size:
             self.distracted[rows] = False
-            self.phase_end[rows] = t + self._attentive(rows.size)
+            end = t + self._attentive(rows.size)
+            self.phase_end[rows] = end
+            self.next_end = min(self.next_end, float(end.min()))
+
+    def force(self, rows: np.ndarray, t: float, duration: float) -> None:
+        """Eyes off the road on ``rows`` from ``t`` (s) for ``duration`` s (scripted episodes);
+        the renewal process resumes afterwards with an attentive period."""
+        self.update(t)  # start everyone first, so the forced episode is not overwritten
+        rows = np.asarray(rows, dtype=np.intp).reshape(-1)
+        self.distracted[rows] = True
+        self.phase_end[rows] = t + float(duration)
+        if rows.size:
+            self.next_end = min(self.next_end, t + float(duration))
 
     def update(self, t: float) -> np.ndarray:
         """Advance to time ``t`` (s) and return the (n,) bool distracted state (not a copy)."""
+        if t < self.next_end:  # nothing due (and every row started)
+            return self.distracted
         if self._unstarted:
             rows = np.flatnonzero(np.isnan(self.phase_end))
             self.start_rows(rows, t)
@@ -107,4 +148,5 @@ class Distraction:
             self.distracted[rows] = ~was
             self.phase_end[rows] += dur
             due = self.phase_end <= t
+        self.next_end = float(self.phase_end.min()) if self.phase_end.size else np.inf
         return self.distracted

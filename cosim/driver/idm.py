@@ -12,6 +12,12 @@ Our choices: speeds below 0 are treated as 0; gaps are floored at ``min_gap`` (1
 overlap gives a finite, very negative value; the result is clipped to [-b_floor, alpha] when
 ``b_floor`` is given (the driver model passes the vehicle's maximum deceleration: a reference
 beyond what the car can do carries no information and only saturates the pedal).
+
+(v / v0)^delta for the usual integer exponents 1, 2 and 4 is computed by multiplications
+((r r)(r r) for 4), not ``np.power``: numpy's SIMD power (AVX-512 builds) differs from the C
+library's ``pow`` by one ulp in about 5 % of samples, and the compiled driver kernel
+(:mod:`cosim.driver._kernels`) must give bit-identical results. Other exponents use
+``np.power`` (the kernel then uses libm ``pow``: equal within one ulp).
 """
 
 from __future__ import annotations
@@ -57,10 +63,23 @@ def idm_acceleration(
     dyn = v * tau + v * dv / (2.0 * np.sqrt(alpha * beta))
     g_star = s0 + np.maximum(dyn, 0.0)
     ratio = g_star / np.maximum(gap, min_gap)
-    a = alpha * (1.0 - (v / v0) ** delta - ratio * ratio)
+    a = alpha * (1.0 - power(v / v0, delta) - ratio * ratio)
     if b_floor is not None:
         a = np.maximum(a, -b_floor, out=a)
     return a
+
+
+def power(r: np.ndarray, delta: float | np.ndarray) -> np.ndarray:
+    """r ** delta, by multiplications for delta in (1, 2, 4) (same operations as the kernel)."""
+    if np.ndim(delta) == 0:
+        if delta == 4.0:
+            r2 = r * r
+            return r2 * r2
+        if delta == 2.0:
+            return r * r
+        if delta == 1.0:
+            return r * 1.0
+    return r**delta
 
 
 def equilibrium_gap(

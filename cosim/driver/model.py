@@ -71,6 +71,14 @@ simulation step. Per step, for all vehicles at once:
 A driver removed after a crash and re-inserted (:meth:`DriverModel.reset_rows`) starts fresh:
 delay and filter histories back-filled at the next step, pedal 0, no foot on a pedal, no
 emergency or pending alert, attention re-drawn from the stationary law.
+
+Implementation. :class:`DriverModel` runs steps 2-7 for all rows in ONE compiled call
+(:func:`cosim.driver._kernels.driver_step`, numba) on state matrices it owns; its public arrays
+(``pedal``, ``a_ref``, ``state``, ...) are views into them, updated in place (read them, copy
+to keep, never rebind them). :class:`cosim.driver.reference.ReferenceDriverModel` is the same
+model as numpy expressions, kept as the readable reference; both give bit-identical results
+(tests/driver/test_kernels.py). Step 1 (attention) stays numpy in both, with the same random
+draws in the same order: a step at which no distraction phase ends costs one comparison.
 """
 
 from __future__ import annotations
@@ -79,7 +87,7 @@ import warnings
 
 import numpy as np
 
-from cosim.driver.delay import DelayLine, MovingAverage
+from cosim.driver import _kernels as K
 from cosim.driver.distraction import Distraction
 from cosim.driver.fuzzy import ArrayFuzzy
 from cosim.driver.idm import idm_acceleration
@@ -87,7 +95,9 @@ from cosim.driver.params import DriverParams
 
 FREE_FLOW, FOLLOWING, EMERGENCY = 0, 1, 2
 STATE_NAMES = ("free_flow", "following", "emergency")
-_EPS = 1e-6  # s, tolerance of time comparisons
+_EPS = K.EPS  # s, tolerance of time comparisons
+_F8 = np.dtype(np.float64)
+_B1 = np.dtype(np.bool_)
 
 
 def _steps(value: float, dt: float, name: str) -> int:
@@ -95,13 +105,51 @@ def _steps(value: float, dt: float, name: str) -> int:
     if abs(k * dt - value) > 1e-6:
         warnings.warn(
             f"{name} = {value:g} s is not a multiple of dt = {dt:g} s; using {k * dt:g} s",
-            stacklevel=3,
+            stacklevel=4,
         )
     return k
 
 
-class DriverModel:
-    """All drivers of a run, stepped once per simulation step.
+def _rows(rows) -> np.ndarray:
+    rows = np.asarray(rows)
+    if rows.dtype == bool:
+        rows = np.flatnonzero(rows)
+    return rows.astype(np.intp, copy=False).reshape(-1)
+
+
+class _DriverBase:
+    """What both implementations share: validation, the step counts, distract()."""
+
+    def __init__(self, population, params: DriverParams, dt: float, a_max: float, b_max: float):
+        if not dt > 0:
+            raise ValueError(f"dt = {dt!r} is invalid: must be > 0 s")
+        if not (a_max > 0 and b_max > 0):
+            raise ValueError(f"a_max = {a_max!r}, b_max = {b_max!r} are invalid: must be > 0 m/s^2")
+        self.params = params
+        self.dt = float(dt)
+        self.a_max = float(a_max)
+        self.b_max = float(b_max)
+        self.n = population.n
+        self.delta = float(population.delta)
+        self.delay_steps = _steps(params.reaction_time, dt, "reaction_time")
+        self.reaction_time = self.delay_steps * self.dt
+        self.switch_time = _steps(params.pedal_switch_time, dt, "pedal_switch_time") * self.dt
+        self.filter_steps = max(1, _steps(params.accel_filter_window, dt, "accel_filter_window"))
+        self.alert_reaction_time = float(params.alert_reaction_time)
+
+    @property
+    def distracted(self) -> np.ndarray:
+        """(n,) bool attention state (True: eyes off the road)."""
+        return self._attention.distracted
+
+    def distract(self, rows: np.ndarray, t: float, duration: float) -> None:
+        """Force an eyes-off-road episode on ``rows`` from ``t`` for ``duration`` s (scripted
+        scenarios); the episodic process resumes afterwards with an attentive period."""
+        self._attention.force(rows, t, duration)
+
+
+class DriverModel(_DriverBase):
+    """All drivers of a run, stepped once per simulation step (compiled kernel).
 
     Parameters
     ----------
@@ -117,19 +165,22 @@ class DriverModel:
         m/s^2 > 0, the vehicle's maximum acceleration and deceleration: they normalise the
         acceleration error and b_max floors a_ref.
 
-    Attributes (all (n,), updated by :meth:`step`)
-    ----------------------------------------------
+    Attributes (all (n,), updated in place by :meth:`step`: views, do not rebind)
+    -----------------------------------------------------------------------------
     pedal : float, last pedal output in [-1, 1] (> 0 throttle, < 0 brake)
     a_ref : float, m/s^2, last IDM reference acceleration
     a_filt : float, m/s^2, filtered measured acceleration
     state : int8, 0 free flow, 1 following, 2 emergency
     distracted : bool, eyes off the road now
+    emergency : bool, full braking after an alert
     alert_pending : bool, an alert was received and full braking has not started yet
     alert_time : float, s, time of the pending alert (NaN if none)
     emergency_since : float, s, when full braking started (NaN if not in emergency)
     foot : int8, +1 on/over the throttle, -1 on/over the brake, 0 neither yet
     perceived_gap, perceived_leader_speed, perceived_speed : float, the delayed view acted on
         (gap inf where no leader was perceived)
+    tau, alpha, beta, v0, s0 : float, the population's per-driver constants
+    cls : int8, driver class
     """
 
     def __init__(
@@ -141,121 +192,118 @@ class DriverModel:
         a_max: float,
         b_max: float,
     ):
-        if not dt > 0:
-            raise ValueError(f"dt = {dt!r} is invalid: must be > 0 s")
-        if not (a_max > 0 and b_max > 0):
-            raise ValueError(f"a_max = {a_max!r}, b_max = {b_max!r} are invalid: must be > 0 m/s^2")
-        self.params = params
-        self.dt = float(dt)
-        self.a_max = float(a_max)
-        self.b_max = float(b_max)
-        n = population.n
-        self.n = n
-        self.tau = np.asarray(population.tau, dtype=float)
-        self.cls = np.asarray(population.cls, dtype=np.int8)
-        self.alpha = np.asarray(population.alpha, dtype=float)
-        self.beta = np.asarray(population.beta, dtype=float)
-        self.v0 = np.asarray(population.v0, dtype=float)
-        self.s0 = np.asarray(population.s0, dtype=float)
-        self.delta = float(population.delta)
+        super().__init__(population, params, dt, a_max, b_max)
+        n = self.n
+        n_d, n_f = self.delay_steps, self.filter_steps
+        f = np.zeros((K.F_RING + 4 * n_d + n_f, n))
+        i8 = np.zeros((3, n), dtype=np.int8)
+        b = np.zeros((7, n), dtype=bool)
+        self._f, self._i8, self._b = f, i8, b
+        f[K.F_TAU] = population.tau
+        f[K.F_ALPHA] = population.alpha
+        f[K.F_BETA] = population.beta
+        f[K.F_V0] = population.v0
+        f[K.F_S0] = population.s0
+        i8[K.I_CLS] = population.cls
+        self.tau, self.alpha, self.beta = f[K.F_TAU], f[K.F_ALPHA], f[K.F_BETA]
+        self.v0, self.s0, self.cls = f[K.F_V0], f[K.F_S0], i8[K.I_CLS]
 
-        self.delay_steps = _steps(params.reaction_time, dt, "reaction_time")
-        self.reaction_time = self.delay_steps * self.dt
-        self.switch_time = _steps(params.pedal_switch_time, dt, "pedal_switch_time") * self.dt
-        self.filter_steps = max(1, _steps(params.accel_filter_window, dt, "accel_filter_window"))
-        self.alert_reaction_time = float(params.alert_reaction_time)
+        fis = ArrayFuzzy(self.cls, params)
+        self._table = np.ascontiguousarray(np.stack([fis._xp, fis._fp]))
+        f[K.F_OFFSET] = fis.offset
+        res = int(params.fuzzy_resolution)
+        if self._table.shape[1] != 3 * res:
+            raise ValueError("fuzzy curve table: unexpected size")  # pragma: no cover
+        self._attention = Distraction(n, params, rng, distracted=b[K.B_DISTRACTED])
 
-        self._fis = ArrayFuzzy(self.cls, params)
-        self._delay = DelayLine(4, n, self.delay_steps)
-        self._filter = MovingAverage(n, self.filter_steps)
-        self._attention = Distraction(n, params, rng)
-        self._scene = np.empty((4, n))
-        self._mem_gap = np.full(n, np.inf)  # m, remembered gap (distracted_memory)
-        self._mem_vl = np.zeros(n)  # m/s, remembered leader speed
-        self._mem_ok = np.zeros(n, bool)  # a remembered leader exists
+        self.pedal = f[K.F_PEDAL]
+        self.a_ref = f[K.F_A_REF]
+        self.a_filt = f[K.F_A_FILT]
+        self.alert_time = f[K.F_ALERT_TIME]
+        self.emergency_since = f[K.F_EM_SINCE]
+        self.perceived_gap = f[K.F_P_GAP]
+        self.perceived_leader_speed = f[K.F_P_VL]
+        self.perceived_speed = f[K.F_P_V]
+        self._mem_gap = f[K.F_MEM_GAP]
+        self._mem_vl = f[K.F_MEM_VL]
+        self._switch_end = f[K.F_SWITCH_END]
+        self.state = i8[K.I_STATE]
+        self.foot = i8[K.I_FOOT]
+        self.emergency = b[K.B_EMERGENCY]
+        self.alert_pending = b[K.B_PENDING]
+        self.alert_time[:] = np.nan
+        self.emergency_since[:] = np.nan
+        self.perceived_gap[:] = np.inf
+        self._mem_gap[:] = np.inf
+        self._switch_end[:] = -np.inf
+        b[K.B_E_FRESH] = True
+        b[K.B_FILL_D] = True
+        b[K.B_FILL_F] = True
 
-        self.pedal = np.zeros(n)
-        self.a_ref = np.zeros(n)
-        self.a_filt = np.zeros(n)
-        self.state = np.zeros(n, dtype=np.int8)
-        self.foot = np.zeros(n, dtype=np.int8)
-        self.alert_pending = np.zeros(n, dtype=bool)
-        self.alert_time = np.full(n, np.nan)
-        self.emergency_since = np.full(n, np.nan)
-        self.perceived_gap = np.full(n, np.inf)
-        self.perceived_leader_speed = np.zeros(n)
-        self.perceived_speed = np.zeros(n)
-        self._emergency = np.zeros(n, dtype=bool)
-        self._switch_end = np.full(n, -np.inf)
-        self._e_prev = np.zeros(n)
-        self._e_fresh = np.ones(n, dtype=bool)
-        self._any_fresh = True
-        self._n_pending = 0
-        self._n_emergency = 0
-        self._n_transit = 0
-
-    # ------------------------------------------------------------------ properties
-    @property
-    def distracted(self) -> np.ndarray:
-        """(n,) bool attention state (True: eyes off the road)."""
-        return self._attention.distracted
-
-    @property
-    def emergency(self) -> np.ndarray:
-        """(n,) bool, full braking after an alert."""
-        return self._emergency
+        idx = np.zeros(K.N_IDX, dtype=np.int64)
+        idx[K.X_D_LEN] = n_d
+        idx[K.X_F_LEN] = n_f
+        idx[K.X_RES] = res
+        idx[K.X_MEMORY] = params.distracted_memory
+        idx[K.X_ANTICIPATION] = params.anticipation
+        idx[K.X_OWN_DELAYED] = params.delay_own_speed
+        idx[K.X_HOLD] = params.standstill_hold
+        idx[K.X_COMFORTABLE] = params.emergency_exit_comfortable
+        self._idx = idx
+        par = np.zeros(K.N_PAR)
+        par[K.P_DT] = self.dt
+        par[K.P_INV_A] = 1.0 / self.a_max
+        par[K.P_INV_B] = 1.0 / self.b_max
+        par[K.P_B_MAX] = self.b_max
+        par[K.P_DELTA] = self.delta
+        par[K.P_T] = self.reaction_time
+        par[K.P_SWITCH] = self.switch_time
+        par[K.P_ALERT_T] = self.alert_reaction_time
+        par[K.P_MIN_EM] = params.emergency_min_duration
+        par[K.P_STOP] = params.stop_speed
+        par[K.P_HOLD_GAP] = params.standstill_gap
+        par[K.P_RANGE] = params.attentive_range
+        par[K.P_RANGE_DIS] = params.distracted_range
+        par[K.P_RATE_MAX] = params.pedal_rate_max
+        par[K.P_KP] = params.kp
+        par[K.P_KD] = params.kd
+        par[K.P_INV_W] = 1.0 / n_f
+        par[K.P_INV_H] = (res - 1) / 2.0
+        self._par = par
+        self._ends_distraction = bool(params.alert_ends_distraction)
+        self._args = (f, i8, b, idx, par, self._table)
 
     # ------------------------------------------------------------------ API
     def alert(self, rows: np.ndarray, t: float) -> None:
         """FCW alert at time ``t`` (s) for the drivers ``rows`` (int indices or (n,) bool mask).
 
         Full braking (pedal -1) starts at ``t + alert_reaction_time`` and lasts until the exit
-        rule of the module docstring holds.
+        rule of the module docstring holds. Alerts for drivers in emergency are ignored.
         """
-        rows = np.asarray(rows)
-        if rows.dtype == bool:
-            rows = np.flatnonzero(rows)
-        rows = rows.astype(np.intp, copy=False)
-        rows = rows[~self._emergency[rows]]
-        if rows.size == 0:
-            return
-        self.alert_time[rows] = np.fmin(self.alert_time[rows], t)
-        self.alert_pending[rows] = True
-        self._n_pending = int(self.alert_pending.sum())
-        if self.params.alert_ends_distraction:
-            self._attention.end_episode(rows, t)
-
-    def distract(self, rows: np.ndarray, t: float, duration: float) -> None:
-        """Force an eyes-off-road episode on ``rows`` from ``t`` for ``duration`` s (scripted
-        scenarios); the episodic process resumes afterwards with an attentive period."""
-        rows = np.asarray(rows, dtype=np.intp).reshape(-1)
-        att = self._attention
-        att.update(t)  # start everyone first, so the forced episode is not overwritten
-        att.distracted[rows] = True
-        att.phase_end[rows] = t + float(duration)
+        if type(rows) is not np.ndarray or rows.dtype != np.int64:
+            rows = _rows(rows).astype(np.int64, copy=False)
+        out = np.empty(rows.shape[0], dtype=np.int64)
+        k = K.driver_alert(rows, float(t), self._b, self._f, out)
+        if k and self._ends_distraction:
+            self._attention.end_episode(out[:k], t)
 
     def reset_rows(self, rows: np.ndarray, speed: np.ndarray | float = 0.0) -> None:
         """Fresh driver state for ``rows`` (re-inserted after a crash) at ``speed`` (m/s)."""
-        rows = np.asarray(rows)
-        if rows.dtype == bool:
-            rows = np.flatnonzero(rows)
-        rows = rows.astype(np.intp, copy=False)
-        self._delay.reset_rows(rows)
-        self._filter.reset_rows(rows)
-        self._mem_ok[rows] = False
+        rows = _rows(rows)
+        b = self._b
+        b[K.B_FILL_D, rows] = True
+        b[K.B_FILL_F, rows] = True
+        b[K.B_MEM_OK, rows] = False
         self._attention.restart_rows(rows)
         self._attention.distracted[rows] = False
         self.pedal[rows] = 0.0
         self.foot[rows] = 0
         self._switch_end[rows] = -np.inf
-        self._emergency[rows] = False
+        self.emergency[rows] = False
         self.emergency_since[rows] = np.nan
         self.alert_pending[rows] = False
         self.alert_time[rows] = np.nan
-        self._e_fresh[rows] = True
-        self._any_fresh = True
-        self._n_pending = int(self.alert_pending.sum())
-        self._n_emergency = int(self._emergency.sum())
+        b[K.B_E_FRESH, rows] = True
         v = np.broadcast_to(np.asarray(speed, dtype=float), rows.shape)
         self.perceived_gap[rows] = np.inf
         self.perceived_speed[rows] = v
@@ -298,148 +346,21 @@ class DriverModel:
         pedal : (n,) float
             The model's ``pedal`` array (do not modify; copy to keep).
         """
-        p = self.params
-        # 1-2. attention and field of view
-        distracted = self._attention.update(t)
-        if distracted.any():
-            vis = np.where(distracted, p.distracted_range, p.attentive_range)
-        else:
-            vis = p.attentive_range
-        seen = leader_present & (gap <= vis)
-        scene = self._scene
-        if p.distracted_memory:
-            # eyes off the road: the driver carries on with the leader it last saw, assumed to
-            # keep its last seen speed; the remembered gap changes with the own motion only
-            mem_gap, mem_vl, mem_ok = self._mem_gap, self._mem_vl, self._mem_ok
-            blind = distracted & ~seen & mem_ok
-            mem_gap += np.where(blind, (mem_vl - speed) * self.dt, 0.0)
-            np.copyto(mem_gap, gap, where=seen)
-            np.copyto(mem_vl, leader_speed, where=seen)
-            mem_ok[:] = seen | blind
-            scene[0] = np.where(seen, gap, np.where(blind, np.maximum(mem_gap, 0.0), np.inf))
-            scene[1] = np.where(seen, leader_speed, np.where(blind, mem_vl, speed))
-        else:
-            scene[0] = np.where(seen, gap, np.inf)
-            scene[1] = np.where(seen, leader_speed, speed)
-        scene[2] = speed
-        np.logical_not(distracted, out=scene[3], casting="unsafe")
-        # 3. delay
-        d_gap, d_vl, d_v, d_att = self._delay.step(scene)
-        self.perceived_gap = d_gap
-        self.perceived_leader_speed = d_vl
-        self.perceived_speed = d_v
-        # 4. reference acceleration on the delayed view (anticipated to now, if enabled)
-        if p.anticipation:
-            # temporal anticipation (Treiber, Kesting & Helbing 2006, Physica A 360, eq. 9):
-            # the driver extrapolates the gap it perceived T ago with the relative speed it
-            # perceived then; the leader keeps its perceived speed
-            with np.errstate(invalid="ignore"):
-                a_gap = np.maximum(d_gap - self.reaction_time * (d_v - d_vl), 0.1)
-            a_gap = np.where(np.isfinite(d_gap), a_gap, np.inf)
-        else:
-            a_gap = d_gap
-        a_ref = idm_acceleration(
-            d_v if p.delay_own_speed else speed, a_gap, d_vl, self.v0, self.tau, self.s0,
-            self.alpha, self.beta, self.delta, b_floor=self.b_max,
-        )
-        if p.standstill_hold:
-            hold = (speed <= p.stop_speed) & (d_vl <= p.stop_speed) & (d_gap <= p.standstill_gap)
-            np.minimum(a_ref, 0.0, out=a_ref, where=hold)
-        self.a_ref = a_ref
-        # 5. fuzzy-PD pedal rate
-        a_f = self._filter.step(accel)
-        self.a_filt = a_f
-        da = a_ref - a_f
-        e = da * np.where(da >= 0.0, 1.0 / self.a_max, 1.0 / self.b_max)
-        np.minimum(e, 1.0, out=e)  # clip to [-1, 1] (np.clip's wrapper costs ~7 us)
-        np.maximum(e, -1.0, out=e)
-        if self._any_fresh:
-            self._e_prev = np.where(self._e_fresh, e, self._e_prev)
-            self._e_fresh[:] = False
-            self._any_fresh = False
-        rate = self._fis(e)
-        rate *= p.pedal_rate_max
-        rate += p.kp * e
-        dp = rate * self.dt
-        dp += p.kd * (e - self._e_prev)
-        self._e_prev = e
-        ped = self.pedal + dp
-        np.minimum(ped, 1.0, out=ped)
-        np.maximum(ped, -1.0, out=ped)
-        # 6. pedal switch
-        foot = self.foot
-        if self.switch_time > 0:
-            if self._n_transit:
-                transit = t < self._switch_end - _EPS
-                ped[transit] = 0.0
-                self._n_transit = int(transit.sum())
-            else:
-                transit = None
-            switch = ((foot > 0) & (ped < 0.0)) | ((foot < 0) & (ped > 0.0))
-            if transit is not None:
-                switch &= ~transit
-            if switch.any():
-                foot[switch] = np.where(ped[switch] > 0.0, 1, -1)
-                ped[switch] = 0.0
-                self._switch_end[switch] = t + self.switch_time
-                self._n_transit += int(switch.sum())
-        np.copyto(foot, np.sign(ped).astype(np.int8), where=ped != 0.0)
-        # 7. emergency
-        if self._n_pending:
-            self._alerts_due(t, ped)
-        em = self._emergency
-        if self._n_emergency:
-            self._emergency_exit(t, speed, d_gap, d_vl, d_v, d_att)
-            ped[em] = -1.0
-            foot[em] = -1
-            self._switch_end[em] = -np.inf
-        self.pedal = ped
-        state = self.state
-        state[:] = np.isfinite(d_gap)
-        if self._n_emergency:
-            state[em] = EMERGENCY
-        return ped
-
-    # ------------------------------------------------------------------ internals
-    def _alerts_due(self, t: float, ped: np.ndarray) -> None:
-        t_act = self.alert_time + self.alert_reaction_time
-        pre = self.alert_pending & (t >= t_act - self.switch_time - _EPS)
-        if not pre.any():
-            return
-        # foot leaves the throttle so that it lands on the brake exactly at t_act
-        lift = pre & ((self.foot > 0) | (ped > 0.0)) & (t < t_act - _EPS)
-        if lift.any():
-            ped[lift] = 0.0
-            self.foot[lift] = -1
-            self._switch_end[lift] = t_act[lift]
-            self._n_transit = max(self._n_transit, 1)
-        go = self.alert_pending & (t >= t_act - _EPS)
-        if go.any():
-            self._emergency |= go
-            self.emergency_since[go] = t
-            self.alert_pending[go] = False
-            self.alert_time[go] = np.nan
-            self._switch_end[go] = -np.inf
-            self._n_pending = int(self.alert_pending.sum())
-            self._n_emergency = int(self._emergency.sum())
-
-    def _emergency_exit(self, t, speed, d_gap, d_vl, d_v, d_att) -> None:
-        em = self._emergency
-        held = em & (t - self.emergency_since >= self.params.emergency_min_duration - _EPS)
-        if not held.any():
-            return
-        safe_view = (d_att > 0.5) & (
-            np.isinf(d_gap) | ((d_v <= d_vl) & (d_gap > self.s0))
-        )
-        if self.params.emergency_exit_comfortable:
-            # the threat is handled once stopping behind the perceived leader takes no more than
-            # the comfortable deceleration: IDM brakes the rest of the way
-            with np.errstate(divide="ignore", invalid="ignore"):
-                room = d_gap - self.s0 - np.maximum(d_v - d_vl, 0.0) * self.reaction_time
-                need = np.where(room > 0.0, np.maximum(d_v - d_vl, 0.0) ** 2 / (2.0 * room), np.inf)
-            safe_view |= (d_att > 0.5) & np.isfinite(d_gap) & (need <= self.beta)
-        leave = held & ((speed <= self.params.stop_speed) | safe_view)
-        if leave.any():
-            em &= ~leave
-            self.emergency_since[leave] = np.nan
-            self._n_emergency = int(em.sum())
+        att = self._attention
+        if not t < att.next_end:
+            att.update(t)
+        try:
+            ok = (speed.dtype is _F8 and accel.dtype is _F8 and gap.dtype is _F8
+                  and leader_speed.dtype is _F8 and leader_present.dtype is _B1)
+        except AttributeError:  # not arrays
+            ok = False
+        if not ok:  # other dtypes or scalars: convert (the kernel has one signature)
+            n = (self.n,)
+            speed, accel, gap, leader_speed = (
+                np.ascontiguousarray(np.broadcast_to(np.asarray(x, dtype=float), n))
+                for x in (speed, accel, gap, leader_speed)
+            )
+            leader_present = np.ascontiguousarray(
+                np.broadcast_to(np.asarray(leader_present, dtype=bool), n))
+        K.driver_step(float(t), speed, accel, gap, leader_speed, leader_present, *self._args)
+        return self.pedal

@@ -1,0 +1,331 @@
+"""Compiled kernels of the driver model: the whole :meth:`DriverModel.step` in one call.
+
+:func:`driver_step` does, for every row, what :class:`cosim.driver.reference.ReferenceDriverModel`
+does with numpy expressions, in the same floating-point operation order, so the two agree bit
+for bit (the tests check it): field of view, distracted memory, the delay line, anticipation,
+IDM with the b_max floor, standstill hold, the moving-average filter, the fuzzy control curve
+(numpy's ``np.interp`` rule on the concatenated curve table), the PD term, pedal clip, the pedal
+switch, alerts due and the emergency exit. Rows are independent, so the kernel is one loop over
+rows. numpy's NaN rules are kept: ``_max`` / ``_min`` are ``np.maximum`` / ``np.minimum``
+(NaN propagates, ``a >= b ? a : b``).
+
+The state lives in a few matrices owned by :class:`cosim.driver.model.DriverModel`, so a call
+passes 12 arguments (numba's dispatch costs about 0.1 us per array argument):
+
+- ``f`` (18 + 4 L + W, n) float64: the float state rows ``F_*`` below, the per-driver
+  constants, then the delay ring (row ``F_RING + 4 j + c``, slot j, channel c = gap, leader
+  speed, own speed, attentive) and the filter ring (row ``F_RING + 4 L + j``);
+- ``i8`` (3, n) int8: state, foot, class; ``b`` (7, n) bool: the ``B_*`` rows;
+- ``idx`` int64: ring positions, lengths and the switches of :class:`DriverParams`;
+- ``par`` float64: the scalar parameters ``P_*``; ``table`` (2, m): the fuzzy curve table
+  (abscissae, values), built from scikit-fuzzy by :class:`cosim.driver.fuzzy.ArrayFuzzy`.
+
+Compiled with ``numba.njit(cache=True)``: no fastmath, no parallel, so no reassociation or FMA
+contraction (results reproducible and equal to the reference).
+"""
+
+from __future__ import annotations
+
+import math
+
+import numba
+import numpy as np
+
+# float rows of f
+F_PEDAL, F_A_REF, F_A_FILT, F_ALERT_TIME, F_EM_SINCE = 0, 1, 2, 3, 4
+F_P_GAP, F_P_VL, F_P_V, F_MEM_GAP, F_MEM_VL, F_SWITCH_END, F_E_PREV = 5, 6, 7, 8, 9, 10, 11
+F_TAU, F_ALPHA, F_BETA, F_V0, F_S0, F_OFFSET = 12, 13, 14, 15, 16, 17
+F_RING = 18
+# int8 rows
+I_STATE, I_FOOT, I_CLS = 0, 1, 2
+# bool rows
+B_DISTRACTED, B_EMERGENCY, B_PENDING, B_MEM_OK, B_E_FRESH, B_FILL_D, B_FILL_F = range(7)
+# int64 entries of idx
+X_D_POS, X_F_POS, X_D_LEN, X_F_LEN, X_RES = 0, 1, 2, 3, 4
+X_MEMORY, X_ANTICIPATION, X_OWN_DELAYED, X_HOLD, X_COMFORTABLE = 5, 6, 7, 8, 9
+N_IDX = 10
+# float64 entries of par
+(P_DT, P_INV_A, P_INV_B, P_B_MAX, P_DELTA, P_T, P_SWITCH, P_ALERT_T, P_MIN_EM, P_STOP,
+ P_HOLD_GAP, P_RANGE, P_RANGE_DIS, P_RATE_MAX, P_KP, P_KD, P_INV_W, P_INV_H) = range(18)
+N_PAR = 18
+
+EPS = 1e-6  # s, tolerance of time comparisons (as the reference)
+MIN_GAP = 0.01  # m, IDM gap floor (cosim.driver.idm default)
+
+
+@numba.njit(cache=True, inline="always")
+def _max(a, b):
+    """np.maximum for scalars: NaN in a propagates, else a >= b ? a : b."""
+    return a if (a >= b or a != a) else b
+
+
+@numba.njit(cache=True, inline="always")
+def _min(a, b):
+    """np.minimum for scalars."""
+    return a if (a <= b or a != a) else b
+
+
+@numba.njit(cache=True, inline="always")
+def _power(r, delta):
+    """cosim.driver.idm.power: multiplications for delta 1, 2, 4, else libm pow."""
+    if delta == 4.0:
+        r2 = r * r
+        return r2 * r2
+    if delta == 2.0:
+        return r * r
+    if delta == 1.0:
+        return r * 1.0
+    return r**delta
+
+
+@numba.njit(cache=True)
+def _interp(z, xp, fp, start, res, inv_h):
+    """np.interp(z, xp, fp) for z in the segment [start, start + res) of the table.
+
+    The segment's abscissae are (nearly) uniform with spacing 1 / inv_h: the bracketing index
+    is guessed and then corrected against xp, so it is exactly the one numpy's binary search
+    finds; the interpolation formula and its NaN fallbacks are numpy's.
+    """
+    if z != z:
+        return z
+    last = start + res - 1
+    g = (z - xp[start]) * inv_h
+    if g <= 0.0:
+        j = start
+    elif g >= res - 1:
+        j = last
+    else:
+        j = start + int(g)
+    while j > start and xp[j] > z:
+        j -= 1
+    while j < last and xp[j + 1] <= z:
+        j += 1
+    if j == last or xp[j] == z:
+        return fp[j]
+    slope = (fp[j + 1] - fp[j]) / (xp[j + 1] - xp[j])
+    y = slope * (z - xp[j]) + fp[j]
+    if y != y:
+        y = slope * (z - xp[j + 1]) + fp[j + 1]
+        if y != y and fp[j] == fp[j + 1]:
+            y = fp[j]
+    return y
+
+
+@numba.njit(cache=True)
+def driver_step(t, speed, accel, gap, leader_speed, present, f, i8, b, idx, par, table):
+    """One driver step for all rows, in place; see the module docstring for the layout.
+
+    Parameters
+    ----------
+    t : float, s
+    speed, accel, gap, leader_speed : (n,) float64 (m/s, m/s^2, m, m/s)
+    present : (n,) bool
+    f, i8, b, idx, par, table : the model's state (updated in place) and constants.
+    """
+    n = speed.shape[0]
+    dt = par[P_DT]
+    inv_a = par[P_INV_A]
+    inv_b = par[P_INV_B]
+    b_max = par[P_B_MAX]
+    delta = par[P_DELTA]
+    T = par[P_T]
+    t_switch = par[P_SWITCH]
+    t_alert = par[P_ALERT_T]
+    min_em = par[P_MIN_EM]
+    stop = par[P_STOP]
+    hold_gap = par[P_HOLD_GAP]
+    rng_att = par[P_RANGE]
+    rng_dis = par[P_RANGE_DIS]
+    rate_max = par[P_RATE_MAX]
+    kp = par[P_KP]
+    kd = par[P_KD]
+    inv_w = par[P_INV_W]
+    inv_h = par[P_INV_H]
+    d_pos = idx[X_D_POS]
+    f_pos = idx[X_F_POS]
+    n_d = idx[X_D_LEN]
+    n_f = idx[X_F_LEN]
+    res = idx[X_RES]
+    memory = idx[X_MEMORY] != 0
+    anticipation = idx[X_ANTICIPATION] != 0
+    own_delayed = idx[X_OWN_DELAYED] != 0
+    hold = idx[X_HOLD] != 0
+    comfortable = idx[X_COMFORTABLE] != 0
+    xp = table[0]
+    fp = table[1]
+    r_filt = F_RING + 4 * n_d
+    inf = np.inf
+
+    for i in range(n):
+        v = speed[i]
+        dis = b[B_DISTRACTED, i]
+        # 2. field of view (and distracted memory)
+        g = gap[i]
+        seen = present[i] and g <= (rng_dis if dis else rng_att)
+        if memory:
+            blind = dis and (not seen) and b[B_MEM_OK, i]
+            f[F_MEM_GAP, i] += (f[F_MEM_VL, i] - v) * dt if blind else 0.0
+            if seen:
+                f[F_MEM_GAP, i] = g
+                f[F_MEM_VL, i] = leader_speed[i]
+            b[B_MEM_OK, i] = seen or blind
+            if seen:
+                s_gap = g
+                s_vl = leader_speed[i]
+            elif blind:
+                s_gap = _max(f[F_MEM_GAP, i], 0.0)
+                s_vl = f[F_MEM_VL, i]
+            else:
+                s_gap = inf
+                s_vl = v
+        elif seen:
+            s_gap = g
+            s_vl = leader_speed[i]
+        else:
+            s_gap = inf
+            s_vl = v
+        s_att = 0.0 if dis else 1.0
+        # 3. delay line
+        if n_d == 0:
+            d_gap, d_vl, d_v, d_att = s_gap, s_vl, v, s_att
+        else:
+            if b[B_FILL_D, i]:
+                for j in range(n_d):
+                    r = F_RING + 4 * j
+                    f[r, i] = s_gap
+                    f[r + 1, i] = s_vl
+                    f[r + 2, i] = v
+                    f[r + 3, i] = s_att
+                b[B_FILL_D, i] = False
+            r = F_RING + 4 * d_pos
+            d_gap = f[r, i]
+            d_vl = f[r + 1, i]
+            d_v = f[r + 2, i]
+            d_att = f[r + 3, i]
+            f[r, i] = s_gap
+            f[r + 1, i] = s_vl
+            f[r + 2, i] = v
+            f[r + 3, i] = s_att
+        f[F_P_GAP, i] = d_gap
+        f[F_P_VL, i] = d_vl
+        f[F_P_V, i] = d_v
+        # 4. reference acceleration
+        finite_gap = math.isfinite(d_gap)
+        if anticipation:
+            a_gap = _max(d_gap - T * (d_v - d_vl), 0.1) if finite_gap else inf
+        else:
+            a_gap = d_gap
+        s0 = f[F_S0, i]
+        alpha = f[F_ALPHA, i]
+        vv = _max(d_v if own_delayed else v, 0.0)
+        dyn = vv * f[F_TAU, i] + vv * (vv - d_vl) / (2.0 * math.sqrt(alpha * f[F_BETA, i]))
+        ratio = (s0 + _max(dyn, 0.0)) / _max(a_gap, MIN_GAP)
+        a_ref = alpha * (1.0 - _power(vv / f[F_V0, i], delta) - ratio * ratio)
+        a_ref = _max(a_ref, -b_max)
+        if hold and v <= stop and d_vl <= stop and d_gap <= hold_gap:
+            a_ref = _min(a_ref, 0.0)
+        f[F_A_REF, i] = a_ref
+        # 5. filter, fuzzy-PD
+        x = accel[i]
+        if b[B_FILL_F, i]:
+            for j in range(n_f):
+                f[r_filt + j, i] = x
+            b[B_FILL_F, i] = False
+        f[r_filt + f_pos, i] = x
+        acc = f[r_filt, i]
+        for j in range(1, n_f):
+            acc += f[r_filt + j, i]
+        a_f = acc * inv_w
+        f[F_A_FILT, i] = a_f
+        da = a_ref - a_f
+        e = da * (inv_a if da >= 0.0 else inv_b)
+        e = _max(_min(e, 1.0), -1.0)
+        if b[B_E_FRESH, i]:
+            f[F_E_PREV, i] = e
+            b[B_E_FRESH, i] = False
+        z = _max(_min(e, 1.0), -1.0) + f[F_OFFSET, i]
+        rate = _interp(z, xp, fp, i8[I_CLS, i] * res, res, inv_h)
+        rate = rate * rate_max
+        rate = rate + kp * e
+        dp = rate * dt
+        dp = dp + kd * (e - f[F_E_PREV, i])
+        f[F_E_PREV, i] = e
+        ped = f[F_PEDAL, i] + dp
+        ped = _max(_min(ped, 1.0), -1.0)
+        # 6. pedal switch
+        foot = i8[I_FOOT, i]
+        if t_switch > 0.0:
+            if t < f[F_SWITCH_END, i] - EPS:
+                ped = 0.0
+            elif (foot > 0 and ped < 0.0) or (foot < 0 and ped > 0.0):
+                foot = 1 if ped > 0.0 else -1
+                ped = 0.0
+                f[F_SWITCH_END, i] = t + t_switch
+        if ped > 0.0:
+            foot = 1
+        elif ped < 0.0:
+            foot = -1
+        # 7. alerts due, emergency
+        em = b[B_EMERGENCY, i]
+        if b[B_PENDING, i]:
+            t_act = f[F_ALERT_TIME, i] + t_alert
+            if t >= t_act - t_switch - EPS:
+                if (foot > 0 or ped > 0.0) and t < t_act - EPS:
+                    # the foot leaves the throttle to land on the brake exactly at t_act
+                    ped = 0.0
+                    foot = -1
+                    f[F_SWITCH_END, i] = t_act
+                if t >= t_act - EPS:
+                    em = True
+                    f[F_EM_SINCE, i] = t
+                    b[B_PENDING, i] = False
+                    f[F_ALERT_TIME, i] = np.nan
+                    f[F_SWITCH_END, i] = -inf
+        if em:
+            if t - f[F_EM_SINCE, i] >= min_em - EPS:
+                attentive = d_att > 0.5
+                safe = attentive and (
+                    math.isinf(d_gap) or (d_v <= d_vl and d_gap > s0)
+                )
+                if comfortable and not safe and attentive and finite_gap:
+                    closing = _max(d_v - d_vl, 0.0)
+                    room = d_gap - s0 - closing * T
+                    need = closing * closing / (2.0 * room) if room > 0.0 else inf
+                    safe = need <= f[F_BETA, i]
+                if v <= stop or safe:
+                    em = False
+                    f[F_EM_SINCE, i] = np.nan
+            if em:
+                ped = -1.0
+                foot = -1
+                f[F_SWITCH_END, i] = -inf
+        b[B_EMERGENCY, i] = em
+        f[F_PEDAL, i] = ped
+        i8[I_FOOT, i] = foot
+        i8[I_STATE, i] = 2 if em else (1 if finite_gap else 0)
+
+    if n_d > 0:
+        idx[X_D_POS] = (d_pos + 1) % n_d
+    idx[X_F_POS] = (f_pos + 1) % n_f
+
+
+@numba.njit(cache=True)
+def driver_alert(rows, t, b, f, out):
+    """FCW alert at ``t`` for ``rows`` (int64): rows in emergency are ignored; the others get an
+    alert pending with the earliest alert time (np.fmin). Writes the alerted rows that are
+    distracted into ``out`` (in order) and returns their count."""
+    k = 0
+    n = b.shape[1]
+    for q in range(rows.shape[0]):
+        i = rows[q]
+        if i < 0:
+            i += n
+        if b[B_EMERGENCY, i]:
+            continue
+        at = f[F_ALERT_TIME, i]
+        f[F_ALERT_TIME, i] = at if at <= t else t
+        b[B_PENDING, i] = True
+        if b[B_DISTRACTED, i]:
+            out[k] = i
+            k += 1
+    return k

@@ -1,0 +1,337 @@
+"""The numpy reference implementation of the driver model (:mod:`cosim.driver.model`).
+
+:class:`ReferenceDriverModel` is the driver model as readable array code, one numpy expression
+per modelling step of the :mod:`cosim.driver.model` docstring. :class:`cosim.driver.DriverModel`
+runs the same step as one compiled kernel (:mod:`cosim.driver._kernels`); the tests check that
+both give identical pedal, state, foot, a_ref, perceived view and emergency arrays.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from cosim.driver.delay import DelayLine, MovingAverage
+from cosim.driver.distraction import Distraction
+from cosim.driver.fuzzy import ArrayFuzzy
+from cosim.driver.idm import idm_acceleration
+from cosim.driver.model import _EPS, EMERGENCY, FREE_FLOW, _DriverBase
+from cosim.driver.params import DriverParams
+
+
+class ReferenceDriverModel(_DriverBase):
+    """All drivers of a run, stepped once per simulation step: the numpy reference.
+
+    Same API and, bit for bit, the same results as the compiled :class:`DriverModel`
+    (``tests/driver/test_kernels.py``); kept as the readable statement of the model.
+
+    Parameters
+    ----------
+    population : cosim.driver.population.Population
+        Per-driver tau (s), cls (0/1/2), alpha, beta (m/s^2), v0 (m/s), s0 (m), delta.
+    params : DriverParams
+    dt : float
+        s, step length; reaction, switch and filter times are rounded to whole steps (a warning
+        says so when that changes them).
+    rng : numpy.random.Generator
+        The driver's own stream (distraction).
+    a_max, b_max : float
+        m/s^2 > 0, the vehicle's maximum acceleration and deceleration: they normalise the
+        acceleration error and b_max floors a_ref.
+
+    Attributes (all (n,), updated by :meth:`step`)
+    ----------------------------------------------
+    pedal : float, last pedal output in [-1, 1] (> 0 throttle, < 0 brake)
+    a_ref : float, m/s^2, last IDM reference acceleration
+    a_filt : float, m/s^2, filtered measured acceleration
+    state : int8, 0 free flow, 1 following, 2 emergency
+    distracted : bool, eyes off the road now
+    alert_pending : bool, an alert was received and full braking has not started yet
+    alert_time : float, s, time of the pending alert (NaN if none)
+    emergency_since : float, s, when full braking started (NaN if not in emergency)
+    foot : int8, +1 on/over the throttle, -1 on/over the brake, 0 neither yet
+    perceived_gap, perceived_leader_speed, perceived_speed : float, the delayed view acted on
+        (gap inf where no leader was perceived)
+    """
+
+    def __init__(
+        self,
+        population,
+        params: DriverParams,
+        dt: float,
+        rng: np.random.Generator,
+        a_max: float,
+        b_max: float,
+    ):
+        super().__init__(population, params, dt, a_max, b_max)
+        n = self.n
+        self.tau = np.asarray(population.tau, dtype=float)
+        self.cls = np.asarray(population.cls, dtype=np.int8)
+        self.alpha = np.asarray(population.alpha, dtype=float)
+        self.beta = np.asarray(population.beta, dtype=float)
+        self.v0 = np.asarray(population.v0, dtype=float)
+        self.s0 = np.asarray(population.s0, dtype=float)
+
+        self._fis = ArrayFuzzy(self.cls, params)
+        self._delay = DelayLine(4, n, self.delay_steps)
+        self._filter = MovingAverage(n, self.filter_steps)
+        self._attention = Distraction(n, params, rng)
+        self._scene = np.empty((4, n))
+        self._mem_gap = np.full(n, np.inf)  # m, remembered gap (distracted_memory)
+        self._mem_vl = np.zeros(n)  # m/s, remembered leader speed
+        self._mem_ok = np.zeros(n, bool)  # a remembered leader exists
+
+        self.pedal = np.zeros(n)
+        self.a_ref = np.zeros(n)
+        self.a_filt = np.zeros(n)
+        self.state = np.zeros(n, dtype=np.int8)
+        self.foot = np.zeros(n, dtype=np.int8)
+        self.alert_pending = np.zeros(n, dtype=bool)
+        self.alert_time = np.full(n, np.nan)
+        self.emergency_since = np.full(n, np.nan)
+        self.perceived_gap = np.full(n, np.inf)
+        self.perceived_leader_speed = np.zeros(n)
+        self.perceived_speed = np.zeros(n)
+        self._emergency = np.zeros(n, dtype=bool)
+        self._switch_end = np.full(n, -np.inf)
+        self._e_prev = np.zeros(n)
+        self._e_fresh = np.ones(n, dtype=bool)
+        self._any_fresh = True
+        self._n_pending = 0
+        self._n_emergency = 0
+        self._n_transit = 0
+
+    # ------------------------------------------------------------------ properties
+    @property
+    def emergency(self) -> np.ndarray:
+        """(n,) bool, full braking after an alert."""
+        return self._emergency
+
+    # ------------------------------------------------------------------ API
+    def alert(self, rows: np.ndarray, t: float) -> None:
+        """FCW alert at time ``t`` (s) for the drivers ``rows`` (int indices or (n,) bool mask).
+
+        Full braking (pedal -1) starts at ``t + alert_reaction_time`` and lasts until the exit
+        rule of the module docstring holds.
+        """
+        rows = np.asarray(rows)
+        if rows.dtype == bool:
+            rows = np.flatnonzero(rows)
+        rows = rows.astype(np.intp, copy=False)
+        rows = rows[~self._emergency[rows]]
+        if rows.size == 0:
+            return
+        self.alert_time[rows] = np.fmin(self.alert_time[rows], t)
+        self.alert_pending[rows] = True
+        self._n_pending = int(self.alert_pending.sum())
+        if self.params.alert_ends_distraction:
+            self._attention.end_episode(rows, t)
+
+    def reset_rows(self, rows: np.ndarray, speed: np.ndarray | float = 0.0) -> None:
+        """Fresh driver state for ``rows`` (re-inserted after a crash) at ``speed`` (m/s)."""
+        rows = np.asarray(rows)
+        if rows.dtype == bool:
+            rows = np.flatnonzero(rows)
+        rows = rows.astype(np.intp, copy=False)
+        self._delay.reset_rows(rows)
+        self._filter.reset_rows(rows)
+        self._mem_ok[rows] = False
+        self._attention.restart_rows(rows)
+        self._attention.distracted[rows] = False
+        self.pedal[rows] = 0.0
+        self.foot[rows] = 0
+        self._switch_end[rows] = -np.inf
+        self._emergency[rows] = False
+        self.emergency_since[rows] = np.nan
+        self.alert_pending[rows] = False
+        self.alert_time[rows] = np.nan
+        self._e_fresh[rows] = True
+        self._any_fresh = True
+        self._n_pending = int(self.alert_pending.sum())
+        self._n_emergency = int(self._emergency.sum())
+        v = np.broadcast_to(np.asarray(speed, dtype=float), rows.shape)
+        self.perceived_gap[rows] = np.inf
+        self.perceived_speed[rows] = v
+        self.perceived_leader_speed[rows] = v
+        self.a_ref[rows] = idm_acceleration(
+            v, np.full(rows.size, np.inf), v, self.v0[rows], self.tau[rows], self.s0[rows],
+            self.alpha[rows], self.beta[rows], self.delta, b_floor=self.b_max,
+        )
+        self.a_filt[rows] = 0.0
+        self.state[rows] = FREE_FLOW
+
+    def step(
+        self,
+        t: float,
+        speed: np.ndarray,
+        accel: np.ndarray,
+        gap: np.ndarray,
+        leader_speed: np.ndarray,
+        leader_present: np.ndarray,
+    ) -> np.ndarray:
+        """Advance all drivers to time ``t`` and return the pedal, (n,) in [-1, 1].
+
+        Parameters
+        ----------
+        t : float
+            s, the current simulation time (one call per step, increasing by dt).
+        speed : (n,) float, m/s
+            Own speed now (ground truth).
+        accel : (n,) float, m/s^2
+            Measured acceleration now (filtered here).
+        gap : (n,) float, m
+            Net bumper-to-bumper gap to the leader; inf or NaN where there is none.
+        leader_speed : (n,) float, m/s
+            Leader speed (anything where there is no leader).
+        leader_present : (n,) bool
+            SUMO reports a leader.
+
+        Returns
+        -------
+        pedal : (n,) float
+            The model's ``pedal`` array (do not modify; copy to keep).
+        """
+        p = self.params
+        # 1-2. attention and field of view
+        distracted = self._attention.update(t)
+        if distracted.any():
+            vis = np.where(distracted, p.distracted_range, p.attentive_range)
+        else:
+            vis = p.attentive_range
+        seen = leader_present & (gap <= vis)
+        scene = self._scene
+        if p.distracted_memory:
+            # eyes off the road: the driver carries on with the leader it last saw, assumed to
+            # keep its last seen speed; the remembered gap changes with the own motion only
+            mem_gap, mem_vl, mem_ok = self._mem_gap, self._mem_vl, self._mem_ok
+            blind = distracted & ~seen & mem_ok
+            mem_gap += np.where(blind, (mem_vl - speed) * self.dt, 0.0)
+            np.copyto(mem_gap, gap, where=seen)
+            np.copyto(mem_vl, leader_speed, where=seen)
+            mem_ok[:] = seen | blind
+            scene[0] = np.where(seen, gap, np.where(blind, np.maximum(mem_gap, 0.0), np.inf))
+            scene[1] = np.where(seen, leader_speed, np.where(blind, mem_vl, speed))
+        else:
+            scene[0] = np.where(seen, gap, np.inf)
+            scene[1] = np.where(seen, leader_speed, speed)
+        scene[2] = speed
+        np.logical_not(distracted, out=scene[3], casting="unsafe")
+        # 3. delay
+        d_gap, d_vl, d_v, d_att = self._delay.step(scene)
+        self.perceived_gap = d_gap
+        self.perceived_leader_speed = d_vl
+        self.perceived_speed = d_v
+        # 4. reference acceleration on the delayed view (anticipated to now, if enabled)
+        if p.anticipation:
+            # temporal anticipation (Treiber, Kesting & Helbing 2006, Physica A 360, eq. 9):
+            # the driver extrapolates the gap it perceived T ago with the relative speed it
+            # perceived then; the leader keeps its perceived speed
+            with np.errstate(invalid="ignore"):
+                a_gap = np.maximum(d_gap - self.reaction_time * (d_v - d_vl), 0.1)
+            a_gap = np.where(np.isfinite(d_gap), a_gap, np.inf)
+        else:
+            a_gap = d_gap
+        a_ref = idm_acceleration(
+            d_v if p.delay_own_speed else speed, a_gap, d_vl, self.v0, self.tau, self.s0,
+            self.alpha, self.beta, self.delta, b_floor=self.b_max,
+        )
+        if p.standstill_hold:
+            hold = (speed <= p.stop_speed) & (d_vl <= p.stop_speed) & (d_gap <= p.standstill_gap)
+            np.minimum(a_ref, 0.0, out=a_ref, where=hold)
+        self.a_ref = a_ref
+        # 5. fuzzy-PD pedal rate
+        a_f = self._filter.step(accel)
+        self.a_filt = a_f
+        da = a_ref - a_f
+        e = da * np.where(da >= 0.0, 1.0 / self.a_max, 1.0 / self.b_max)
+        np.minimum(e, 1.0, out=e)  # clip to [-1, 1] (np.clip's wrapper costs ~7 us)
+        np.maximum(e, -1.0, out=e)
+        if self._any_fresh:
+            self._e_prev = np.where(self._e_fresh, e, self._e_prev)
+            self._e_fresh[:] = False
+            self._any_fresh = False
+        rate = self._fis(e)
+        rate *= p.pedal_rate_max
+        rate += p.kp * e
+        dp = rate * self.dt
+        dp += p.kd * (e - self._e_prev)
+        self._e_prev = e
+        ped = self.pedal + dp
+        np.minimum(ped, 1.0, out=ped)
+        np.maximum(ped, -1.0, out=ped)
+        # 6. pedal switch
+        foot = self.foot
+        if self.switch_time > 0:
+            if self._n_transit:
+                transit = t < self._switch_end - _EPS
+                ped[transit] = 0.0
+                self._n_transit = int(transit.sum())
+            else:
+                transit = None
+            switch = ((foot > 0) & (ped < 0.0)) | ((foot < 0) & (ped > 0.0))
+            if transit is not None:
+                switch &= ~transit
+            if switch.any():
+                foot[switch] = np.where(ped[switch] > 0.0, 1, -1)
+                ped[switch] = 0.0
+                self._switch_end[switch] = t + self.switch_time
+                self._n_transit += int(switch.sum())
+        np.copyto(foot, np.sign(ped).astype(np.int8), where=ped != 0.0)
+        # 7. emergency
+        if self._n_pending:
+            self._alerts_due(t, ped)
+        em = self._emergency
+        if self._n_emergency:
+            self._emergency_exit(t, speed, d_gap, d_vl, d_v, d_att)
+            ped[em] = -1.0
+            foot[em] = -1
+            self._switch_end[em] = -np.inf
+        self.pedal = ped
+        state = self.state
+        state[:] = np.isfinite(d_gap)
+        if self._n_emergency:
+            state[em] = EMERGENCY
+        return ped
+
+    # ------------------------------------------------------------------ internals
+    def _alerts_due(self, t: float, ped: np.ndarray) -> None:
+        t_act = self.alert_time + self.alert_reaction_time
+        pre = self.alert_pending & (t >= t_act - self.switch_time - _EPS)
+        if not pre.any():
+            return
+        # foot leaves the throttle so that it lands on the brake exactly at t_act
+        lift = pre & ((self.foot > 0) | (ped > 0.0)) & (t < t_act - _EPS)
+        if lift.any():
+            ped[lift] = 0.0
+            self.foot[lift] = -1
+            self._switch_end[lift] = t_act[lift]
+            self._n_transit = max(self._n_transit, 1)
+        go = self.alert_pending & (t >= t_act - _EPS)
+        if go.any():
+            self._emergency |= go
+            self.emergency_since[go] = t
+            self.alert_pending[go] = False
+            self.alert_time[go] = np.nan
+            self._switch_end[go] = -np.inf
+            self._n_pending = int(self.alert_pending.sum())
+            self._n_emergency = int(self._emergency.sum())
+
+    def _emergency_exit(self, t, speed, d_gap, d_vl, d_v, d_att) -> None:
+        em = self._emergency
+        held = em & (t - self.emergency_since >= self.params.emergency_min_duration - _EPS)
+        if not held.any():
+            return
+        safe_view = (d_att > 0.5) & (
+            np.isinf(d_gap) | ((d_v <= d_vl) & (d_gap > self.s0))
+        )
+        if self.params.emergency_exit_comfortable:
+            # the threat is handled once stopping behind the perceived leader takes no more than
+            # the comfortable deceleration: IDM brakes the rest of the way
+            with np.errstate(divide="ignore", invalid="ignore"):
+                room = d_gap - self.s0 - np.maximum(d_v - d_vl, 0.0) * self.reaction_time
+                need = np.where(room > 0.0, np.maximum(d_v - d_vl, 0.0) ** 2 / (2.0 * room), np.inf)
+            safe_view |= (d_att > 0.5) & np.isfinite(d_gap) & (need <= self.beta)
+        leave = held & ((speed <= self.params.stop_speed) | safe_view)
+        if leave.any():
+            em &= ~leave
+            self.emergency_since[leave] = np.nan
+            self._n_emergency = int(em.sum())
