@@ -8,6 +8,9 @@ Density convention: ``density(cls)[i] = counts[i] / (total * width)`` where ``to
 under- and overflow, so the density integrates over [lo, hi) to the fraction of samples in range.
 Quantiles (the median) are read from the cumulative counts with linear interpolation inside a bin;
 a quantile that falls in the overflow is reported as +inf (in the underflow: -inf).
+
+``add`` counts with a compiled kernel (:func:`cosim.metrics._kernels.histogram_add_kernel`) by
+default; ``backend="numpy"`` keeps the numpy reference (``np.bincount``; same counts, tested).
 """
 
 from __future__ import annotations
@@ -16,6 +19,8 @@ from collections.abc import Sequence
 from typing import Any
 
 import numpy as np
+
+from cosim.metrics import _kernels as _k
 
 CLASSES = ("aggressive", "normal", "conservative")
 """default class names, in the order of the integer codes 0, 1, 2 (cosim.driver.population)"""
@@ -30,10 +35,15 @@ class ClassHistogram:
         bin range [lo, hi) and bin width (same unit as the values)
     classes : sequence of str
         class names; ``add`` takes integer codes into this sequence (or the names themselves)
+    backend : "numba" or "numpy"
+        how ``add`` counts: compiled kernel (default) or the numpy reference
     """
 
     def __init__(self, lo: float, hi: float, width: float,
-                 classes: Sequence[str] = CLASSES):
+                 classes: Sequence[str] = CLASSES, backend: str = "numba"):
+        if backend not in ("numba", "numpy"):
+            raise ValueError(f"backend = {backend!r} is invalid: must be 'numba' or 'numpy'")
+        self._numba = backend == "numba"
         if not (np.isfinite(lo) and np.isfinite(hi) and hi > lo and width > 0):
             raise ValueError(f"histogram bins lo={lo!r}, hi={hi!r}, width={width!r} are invalid: "
                              "need finite lo < hi and width > 0")
@@ -60,6 +70,19 @@ class ClassHistogram:
 
     def add(self, values, cls) -> None:
         """Count one batch: ``values`` (n,) float, ``cls`` (n,) int codes (or names, or a scalar)."""
+        if not self._numba:
+            return self.add_reference(values, cls)
+        v = np.ascontiguousarray(values, dtype=np.float64).reshape(-1)
+        c = cls
+        if not (isinstance(c, np.ndarray) and c.dtype.kind in "iu" and c.shape == v.shape):
+            c = self._codes(cls, v.size)
+        codes = np.ascontiguousarray(c, dtype=np.int64)
+        if _k.histogram_add_kernel(self._c, v, codes, self.lo, self.width) < 0:
+            raise ValueError(f"class codes must be in 0..{len(self.classes) - 1}")
+        return None
+
+    def add_reference(self, values, cls) -> None:
+        """The numpy reference of :meth:`add` (``np.bincount``; same counts)."""
         v = np.asarray(values, dtype=float).reshape(-1)
         codes = self._codes(cls, v.size)
         ok = ~np.isnan(v)
@@ -192,13 +215,13 @@ class HeadwayHistogram(ClassHistogram):
     """Time-headway histogram per class: 0-10 s by 0.05 s (defaults), values in s."""
 
     def __init__(self, lo: float = 0.0, hi: float = 10.0, width: float = 0.05,
-                 classes: Sequence[str] = CLASSES):
-        super().__init__(lo, hi, width, classes)
+                 classes: Sequence[str] = CLASSES, backend: str = "numba"):
+        super().__init__(lo, hi, width, classes, backend)
 
 
 class TtcHistogram(ClassHistogram):
     """TTC histogram per class: 0-20 s by 0.1 s (defaults), values in s (NaN = not closing)."""
 
     def __init__(self, lo: float = 0.0, hi: float = 20.0, width: float = 0.1,
-                 classes: Sequence[str] = CLASSES):
-        super().__init__(lo, hi, width, classes)
+                 classes: Sequence[str] = CLASSES, backend: str = "numba"):
+        super().__init__(lo, hi, width, classes, backend)

@@ -3,14 +3,47 @@
 Both return NaN where the quantity is undefined, never a sentinel: time headway needs v > 0 and a
 finite gap >= 0; TTC additionally needs the follower to be closing (v > v_leader). A negative gap
 (overlap at a crash) is undefined too.
+
+``time_headway`` and ``ttc`` run a compiled kernel (:mod:`cosim.metrics._kernels`) for 1-D
+inputs of one length and fall back to the numpy references (``time_headway_reference``,
+``ttc_reference``; same results) for anything else (scalars, broadcasting).
 """
 
 from __future__ import annotations
 
 import numpy as np
 
+from cosim.metrics import _kernels as _k
+
+_F64 = np.float64
+
 
 def time_headway(gap, v) -> np.ndarray:
+    """Time headway tau = s / v (compiled; see :func:`time_headway_reference`).
+
+    gap : (n,) float, m; v : (n,) float, m/s -> (n,) float, s (NaN where undefined).
+    """
+    gap = np.ascontiguousarray(gap, dtype=_F64)
+    v = np.ascontiguousarray(v, dtype=_F64)
+    if gap.ndim == 1 and v.shape == gap.shape:
+        return _k.time_headway_kernel(gap, v)
+    return time_headway_reference(gap, v)
+
+
+def ttc(gap, v, v_leader) -> np.ndarray:
+    """Time-to-collision s / (v - v_leader) (compiled; see :func:`ttc_reference`).
+
+    gap : (n,) float, m; v, v_leader : (n,) float, m/s -> (n,) float, s (NaN where undefined).
+    """
+    gap = np.ascontiguousarray(gap, dtype=_F64)
+    v = np.ascontiguousarray(v, dtype=_F64)
+    v_leader = np.ascontiguousarray(v_leader, dtype=_F64)
+    if gap.ndim == 1 and v.shape == gap.shape and v_leader.shape == gap.shape:
+        return _k.ttc_kernel(gap, v, v_leader)
+    return ttc_reference(gap, v, v_leader)
+
+
+def time_headway_reference(gap, v) -> np.ndarray:
     """Time headway tau = s / v.
 
     Parameters
@@ -29,7 +62,7 @@ def time_headway(gap, v) -> np.ndarray:
         return np.where(ok, gap / np.where(ok, v, 1.0), np.nan)
 
 
-def ttc(gap, v, v_leader) -> np.ndarray:
+def ttc_reference(gap, v, v_leader) -> np.ndarray:
     """Time-to-collision TTC = s / (v - v_leader), defined only while closing.
 
     Parameters
@@ -45,7 +78,7 @@ def ttc(gap, v, v_leader) -> np.ndarray:
     """
     gap = np.asarray(gap, dtype=float)
     v = np.asarray(v, dtype=float)
-    closing = v - np.asarray(v_leader, dtype=float)
-    ok = (v > 0.0) & (closing > 0.0) & (gap >= 0.0) & np.isfinite(gap)
     with np.errstate(divide="ignore", invalid="ignore"):
+        closing = v - np.asarray(v_leader, dtype=float)
+        ok = (v > 0.0) & (closing > 0.0) & (gap >= 0.0) & np.isfinite(gap)
         return np.where(ok, gap / np.where(ok, closing, 1.0), np.nan)

@@ -7,6 +7,16 @@ from which the RMS values, percentiles and shares of abrupt changes in ``to_dict
 step, not a subsample: abrupt acceleration changes are rare and dominate the RMS jerk). Steps
 are buffered and folded into the histograms ``block`` steps at a time (one histogram update per
 block instead of per step).
+
+By default ``add`` runs a compiled kernel (:func:`cosim.metrics._kernels.smoothness_add_kernel`)
+that counts each step straight into the histograms and block sums (same numbers as the numpy
+reference, ``backend="numpy"``, which buffers raw values). One difference, a choice: the kernel
+files each step under the class codes passed with that step, while the reference files a whole
+block under the codes of its last step; they agree whenever the codes do not change (the
+engine passes the population's fixed classes). Likewise for ``reset``: the kernel keeps the
+reset rows' |a| sample of the previous step, the reference drops it when the reset falls inside
+a block (a side effect of its buffering); they agree when the reset rows were off the road in the
+previous step, which is how the engine resets (vehicles re-inserted after a crash).
 """
 
 from __future__ import annotations
@@ -15,28 +25,72 @@ from typing import Any
 
 import numpy as np
 
+from cosim.metrics import _kernels as _k
 from cosim.metrics.histogram import CLASSES, ClassHistogram
 
 
 class Smoothness:
-    """Acceleration / jerk statistics of ``n`` rows stepped every ``dt`` s."""
+    """Acceleration / jerk statistics of ``n`` rows stepped every ``dt`` s.
 
-    def __init__(self, n: int, dt: float, block: int = 50):
+    Parameters
+    ----------
+    n : int
+        number of rows
+    dt : float, s
+        step length
+    block : int
+        steps per fold of the block sums into the totals (the numpy reference also buffers
+        ``block`` steps of raw values)
+    backend : "numba" or "numpy"
+        compiled kernel (default: each step counted straight into the histograms) or the numpy
+        reference (steps buffered, folded with ``np.bincount``)
+    """
+
+    def __init__(self, n: int, dt: float, block: int = 50, backend: str = "numba"):
+        if backend not in ("numba", "numpy"):
+            raise ValueError(f"backend = {backend!r} is invalid: must be 'numba' or 'numpy'")
+        self._numba = backend == "numba"
         self.dt = float(dt)
         self.prev = np.full(n, np.nan)
-        self.accel = ClassHistogram(0.0, 15.0, 0.05)  # |a|, m/s^2
-        self.jerk = ClassHistogram(0.0, 100.0, 0.1)  # |jerk|, m/s^3
+        self.accel = ClassHistogram(0.0, 15.0, 0.05, backend=backend)  # |a|, m/s^2
+        self.jerk = ClassHistogram(0.0, 100.0, 0.1, backend=backend)  # |jerk|, m/s^3
         self.sum_a2 = np.zeros(len(CLASSES))
         self.sum_j2 = np.zeros(len(CLASSES))
         self.n_a = np.zeros(len(CLASSES), np.int64)
         self.n_j = np.zeros(len(CLASSES), np.int64)
-        self._a = np.full((block, n), np.nan)
-        self._j = np.full((block, n), np.nan)
+        self._block = int(block)
         self._k = 0
         self._cls: np.ndarray | None = None
+        if self._numba:
+            # block sums of a^2 and jerk^2 (same summation order as the reference's bincount)
+            self._blk_a2 = np.zeros(len(CLASSES))
+            self._blk_j2 = np.zeros(len(CLASSES))
+        else:
+            self._a = np.full((block, n), np.nan)
+            self._j = np.full((block, n), np.nan)
 
     def add(self, accel: np.ndarray, on: np.ndarray, cls: np.ndarray) -> None:
-        """One step: ``accel`` (n,) m/s^2 of every row, ``on`` (n,) bool rows on the road."""
+        """One step: ``accel`` (n,) m/s^2 of every row, ``on`` (n,) bool rows on the road,
+        ``cls`` (n,) int class codes."""
+        if not self._numba:
+            return self.add_reference(accel, on, cls)
+        codes = cls if (isinstance(cls, np.ndarray) and cls.dtype == np.int64) \
+            else np.asarray(cls, dtype=np.int64)
+        acc_h = self.accel
+        jerk_h = self.jerk
+        if _k.smoothness_add_kernel(
+                np.ascontiguousarray(accel, dtype=np.float64), np.ascontiguousarray(on, bool),
+                np.ascontiguousarray(codes), self.prev, self.dt, acc_h._c, acc_h.lo, acc_h.width,
+                jerk_h._c, jerk_h.lo, jerk_h.width, self._blk_a2, self._blk_j2, self.n_a,
+                self.n_j) < 0:
+            raise ValueError(f"class codes must be in 0..{len(CLASSES) - 1}")
+        self._k += 1
+        if self._k == self._block:
+            self._flush()
+        return None
+
+    def add_reference(self, accel: np.ndarray, on: np.ndarray, cls: np.ndarray) -> None:
+        """The numpy reference of :meth:`add` (backend ``"numpy"`` only)."""
         a = self._a[self._k]
         np.copyto(a, accel)
         a[~on] = np.nan
@@ -48,6 +102,14 @@ class Smoothness:
             self._flush()
 
     def _flush(self) -> None:
+        if self._numba:
+            if self._k:
+                self.sum_a2 += self._blk_a2
+                self.sum_j2 += self._blk_j2
+                self._blk_a2[:] = 0.0
+                self._blk_j2[:] = 0.0
+                self._k = 0
+            return
         k = self._k
         if k == 0 or self._cls is None:
             return
@@ -68,7 +130,7 @@ class Smoothness:
 
     def reset(self, rows: np.ndarray) -> None:
         self.prev[rows] = np.nan
-        if self._k:
+        if self._k and not self._numba:
             self._a[self._k - 1, rows] = np.nan  # the next step's jerk starts a new series
 
     def to_dict(self) -> dict[str, Any]:

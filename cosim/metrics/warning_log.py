@@ -15,7 +15,10 @@ TTC into the window's minimum and closes windows that expired or whose host coll
 
 Windows still open when the run ends are closed by :meth:`WarningLog.close` with the same rule on
 the data seen so far and flagged ``censored``. Only open windows are touched per step, so the
-cost of an update is proportional to the number of warnings in the last ``horizon`` seconds.
+cost of an update is proportional to the number of warnings in the last ``horizon`` seconds
+(nothing at all while no window is open). ``update`` runs a compiled kernel
+(:func:`cosim.metrics._kernels.warning_update_kernel`) by default; ``backend="numpy"`` keeps the
+numpy reference (same results, tested).
 """
 
 from __future__ import annotations
@@ -26,6 +29,7 @@ import numpy as np
 import pandas as pd
 
 from cosim.fcw.params import WarningRuleParams
+from cosim.metrics import _kernels as _k
 from cosim.metrics.histogram import CLASSES
 
 OUTCOMES = ("open", "positive", "false", "collision")
@@ -66,11 +70,19 @@ class WarningLog:
         horizon, TTC threshold, whether the warning instant counts
     classes : sequence of str
         driver class names for integer class codes
+    backend : "numba" or "numpy"
+        how ``update`` runs: compiled kernel (default) or the numpy reference
     """
 
     def __init__(self, rule: WarningRuleParams | None = None,
-                 classes: Sequence[str] = CLASSES):
+                 classes: Sequence[str] = CLASSES, backend: str = "numba"):
+        if backend not in ("numba", "numpy"):
+            raise ValueError(f"backend = {backend!r} is invalid: must be 'numba' or 'numpy'")
+        self._numba = backend == "numba"
         self.rule = WarningRuleParams() if rule is None else rule
+        self._horizon = float(self.rule.horizon)
+        self._thr = float(self.rule.ttc_threshold)
+        self._max_host = -1
         self.classes = tuple(classes)
         self._t = _Grow(float, np.nan)
         self._host = _Grow(np.int64, -1)
@@ -112,6 +124,9 @@ class WarningLog:
         k = hosts.size
         if k == 0:
             return np.zeros(0, dtype=np.int64)
+        if hosts.min() < 0:
+            raise ValueError(f"host rows must be >= 0, got {hosts.min()}")
+        self._max_host = max(self._max_host, int(hosts.max()))
 
         def col(x, dtype=float):
             return np.broadcast_to(np.asarray(x, dtype=dtype), (k,)).copy()
@@ -152,6 +167,28 @@ class WarningLog:
         ttc_true_all : (n,) float, s   ground-truth TTC of every row now (NaN: undefined)
         collided_rows : (m,) int       rows that collided in this step
         """
+        o = self._open
+        if o.size == 0:
+            return
+        if not self._numba:
+            return self.update_reference(t, ttc_true_all, collided_rows)
+        ttc_all = np.ascontiguousarray(ttc_true_all, dtype=np.float64).reshape(-1)
+        if ttc_all.size <= self._max_host:
+            raise IndexError(f"ttc_true_all has {ttc_all.size} rows, a warning's host is row "
+                             f"{self._max_host}")
+        if not (isinstance(collided_rows, np.ndarray) and collided_rows.dtype == np.int64
+                and collided_rows.ndim == 1):
+            collided_rows = np.asarray(collided_rows, dtype=np.int64).reshape(-1)
+        keep = _k.warning_update_kernel(
+            o, float(t), self._horizon, _EPS, self._thr, ttc_all, collided_rows, self._t.a,
+            self._host.a, self._min.a, self._t_min.a, self._outcome.a, self._closed_at.a,
+            self._censored.a)
+        if keep < o.size:
+            self._open = o[:keep]
+        return None
+
+    def update_reference(self, t: float, ttc_true_all, collided_rows=()) -> None:
+        """The numpy reference of :meth:`update` (same state changes)."""
         if self._open.size == 0:
             return
         o = self._open

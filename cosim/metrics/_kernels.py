@@ -1,0 +1,158 @@
+"""Compiled (numba) kernels of the per-step metrics: headway/TTC, histogram counts, warning
+windows, acceleration/jerk statistics.
+
+Each is a row-by-row transcription of the numpy reference next to it (same floating-point
+operations in the same order; numba without ``fastmath``), so the results are identical: counts
+exactly, sums in the same summation order. Fixed dtypes (float64 values, int64 codes and rows,
+bool masks) so each kernel has one compiled signature, cached on disk (``cache=True``).
+"""
+
+from __future__ import annotations
+
+import math
+
+import numba
+import numpy as np
+
+_jit = numba.njit(cache=True, nogil=True)
+
+
+@_jit
+def time_headway_kernel(gap, v):
+    """(n,) float64 gap / v, NaN where v <= 0 or the gap is negative or not finite."""
+    n = gap.shape[0]
+    out = np.empty(n, np.float64)
+    for i in range(n):
+        g = gap[i]
+        s = v[i]
+        if s > 0.0 and g >= 0.0 and math.isfinite(g):
+            out[i] = g / s
+        else:
+            out[i] = np.nan
+    return out
+
+
+@_jit
+def ttc_kernel(gap, v, v_leader):
+    """(n,) float64 gap / (v - v_leader), NaN unless v > 0, closing, gap finite and >= 0."""
+    n = gap.shape[0]
+    out = np.empty(n, np.float64)
+    for i in range(n):
+        g = gap[i]
+        s = v[i]
+        closing = s - v_leader[i]
+        if s > 0.0 and closing > 0.0 and g >= 0.0 and math.isfinite(g):
+            out[i] = g / closing
+        else:
+            out[i] = np.nan
+    return out
+
+
+@numba.njit(cache=True)
+def _bin(x, lo, width, nbins):
+    """Column of value x in a [under, bins..., over] row (x not NaN)."""
+    f = np.floor((x - lo) / width)  # float (math.floor would convert inf to an int)
+    if f < -1.0:
+        f = -1.0
+    elif f > nbins:
+        f = float(nbins)
+    return int(f) + 1
+
+
+@_jit
+def histogram_add_kernel(counts, values, codes, lo, width):
+    """Count ``values`` (NaN skipped) into ``counts[code, column]`` in place.
+
+    Returns 0, or -1 (nothing counted) when a code of a non-NaN value is outside
+    0..counts.shape[0]-1.
+    """
+    ncls = counts.shape[0]
+    nbins = counts.shape[1] - 2
+    n = values.shape[0]
+    for i in range(n):
+        if values[i] == values[i] and (codes[i] < 0 or codes[i] >= ncls):
+            return -1
+    for i in range(n):
+        x = values[i]
+        if x != x:
+            continue
+        counts[codes[i], _bin(x, lo, width, nbins)] += 1
+    return 0
+
+
+@_jit
+def warning_update_kernel(o, t, horizon, eps, thr, ttc_all, collided, t_arr, host_arr,
+                          min_arr, tmin_arr, outcome_arr, closed_arr, censored_arr):
+    """Advance the open classification windows ``o`` (warning ids) to time ``t``, in place.
+
+    Folds each host's ground-truth TTC into its window minimum, classifies the windows that
+    expired or whose host collided, and compacts the still-open ids to the front of ``o``
+    (order kept). Returns the number of ids still open.
+    """
+    keep = 0
+    t_lo = t - eps
+    nc = collided.shape[0]
+    for q in range(o.shape[0]):
+        w = o[q]
+        t0 = t_arr[w]
+        h = host_arr[w]
+        inside = t0 + horizon >= t_lo
+        if inside and t > t0 + eps:
+            val = ttc_all[h]
+            if val == val:
+                cur = min_arr[w]
+                if cur != cur or val < cur:
+                    min_arr[w] = val
+                    tmin_arr[w] = t
+        hit = False
+        if nc and inside and t >= t0 - eps:
+            for c in range(nc):
+                if collided[c] == h:
+                    hit = True
+                    break
+        if hit or t >= t0 + horizon - eps:
+            if hit:
+                outcome_arr[w] = 3
+            elif min_arr[w] <= thr:
+                outcome_arr[w] = 1
+            else:
+                outcome_arr[w] = 2
+            closed_arr[w] = t
+            censored_arr[w] = False
+        else:
+            o[keep] = w
+            keep += 1
+    return keep
+
+
+@_jit
+def smoothness_add_kernel(accel, on, cls, prev, dt, acc_counts, acc_lo, acc_w,
+                          jerk_counts, jerk_lo, jerk_w, blk_a2, blk_j2, n_a, n_j):
+    """One step of the acceleration / jerk statistics, in place.
+
+    a = accel where on else NaN; jerk = (a - prev) / dt; prev <- a. Finite |a| and |jerk| are
+    counted into the histograms, a^2 and jerk^2 summed into the block sums (flushed by the
+    caller), counts into n_a / n_j. Returns 0, or -1 (nothing changed) for a class code outside
+    the histograms' classes.
+    """
+    n = accel.shape[0]
+    ncls = acc_counts.shape[0]
+    for i in range(n):
+        if cls[i] < 0 or cls[i] >= ncls:
+            return -1
+    nb_a = acc_counts.shape[1] - 2
+    nb_j = jerk_counts.shape[1] - 2
+    for i in range(n):
+        a = accel[i] if on[i] else np.nan
+        j = (a - prev[i]) / dt
+        prev[i] = a
+        c = cls[i]
+        if math.isfinite(a):
+            acc_counts[c, _bin(abs(a), acc_lo, acc_w, nb_a)] += 1
+            blk_a2[c] += a * a
+            n_a[c] += 1
+        if math.isfinite(j):
+            jerk_counts[c, _bin(abs(j), jerk_lo, jerk_w, nb_j)] += 1
+            blk_j2[c] += j * j
+            n_j[c] += 1
+    return 0
