@@ -5,9 +5,11 @@ per 2 km), default RadioParams (PER 0.3, 300 m range), step 0.1 s. Prints, per f
 broadcast cost per step (set_truth + env.run, i.e. sending, loss draws, map updates, sampled
 metrics), estimate cost per step (every host's estimate of its leader, what FCW calls),
 microseconds per vehicle per step and per packet-receiver link, and the 1,500 / 150 ratio
-(linear scaling = 1.0 per vehicle). Also times the Verlet-list build, dense vs k-d tree, to
-justify ``DENSE_MAX_N``. Best of several repeats of the mean over the fastest 80 % of steps (the machine is shared
-and noisy; the trimmed steps are preemptions, not rebuilds).
+(linear scaling = 1.0 per vehicle), for the compiled backend (default) and the numpy
+reference in the same run (ratio). Also the numba kernels' first-call (compile / cache load)
+times in a fresh process, and the reference's Verlet-list build, dense vs k-d tree, to justify
+``DENSE_MAX_N``. Best of several repeats of the mean over the fastest 90 % of steps (the
+machine is shared and noisy; the trimmed steps are preemptions, not rebuilds).
 
 Run: ``PYTHONPATH=. .venv/bin/python benchmarks/bench_radio.py``
 """
@@ -29,39 +31,108 @@ def ring(n: int, circ: float, t: float, v: float = 15.0):
             np.full(n, v / r), np.ones(n, dtype=bool))
 
 
-def bench(n: int, steps: int, repeats: int = 3) -> dict[str, float]:
+STAGES = ("set_truth", "batch", "estimate", "record")
+
+
+def bench(n: int, steps: int, backend: str, repeats: int = 3) -> dict[str, float]:
+    """Per-stage us/step of the engine's call pattern: set_truth + env.run (the batch) every
+    step, every host's estimate of its leader every step, record_tracking_error once a second
+    (10 steps) with that estimate, metrics() once at the end (reported per call)."""
     circ = 2000.0 * n / 150
-    truths = [ring(n, circ, k * 0.1) for k in range(steps + 50)]
+    truths = [ring(n, circ, k * 0.1) for k in range(steps + 51)]
     hosts = np.arange(n)
     leaders = (hosts + 1) % n
-    best_b = best_e = np.inf
+    best = dict.fromkeys(STAGES, np.inf)
     for _ in range(repeats):
         env = simpy.Environment()
-        radio = Radio(env, RadioParams(), n, np.random.default_rng(0), 4.5, 1.8)
+        radio = Radio(env, RadioParams(), n, np.random.default_rng(0), 4.5, 1.8, step=0.1,
+                      backend=backend)
         for k in range(50):  # warm-up
             radio.set_truth(k * 0.1, *truths[k])
             env.run(until=(k + 1) * 0.1)
+            radio.estimate(hosts, leaders, (k + 1) * 0.1)
         att0 = radio.stats.attempted
-        tb = np.empty(steps)
-        te = np.empty(steps)
+        reb0 = radio.rebuilds
+        tm = {s: np.zeros(steps) for s in STAGES}
         for i, k in enumerate(range(50, 50 + steps)):
+            t = (k + 1) * 0.1
+            x, y, v, *_ = truths[k + 1]
             a = time.perf_counter()
             radio.set_truth(k * 0.1, *truths[k])
-            env.run(until=(k + 1) * 0.1)
             b = time.perf_counter()
-            radio.estimate(hosts, leaders, (k + 1) * 0.1)
+            env.run(until=t)
             c = time.perf_counter()
-            tb[i] = b - a
-            te[i] = c - b
-        # mean of the fastest 80 % of steps: robust to preemption on a shared machine, and
-        # still includes the Verlet rebuilds (about one step in eight)
-        keep = int(0.8 * steps)
-        best_b = min(best_b, np.sort(tb)[:keep].mean() * 1e6)
-        best_e = min(best_e, np.sort(te)[:keep].mean() * 1e6)
+            est = radio.estimate(hosts, leaders, t)
+            d = time.perf_counter()
+            if k % 10 == 0:
+                radio.record_tracking_error(t, hosts, leaders, x[leaders], y[leaders],
+                                            v[leaders], est=est)
+            e = time.perf_counter()
+            tm["set_truth"][i] = b - a
+            tm["batch"][i] = c - b
+            tm["estimate"][i] = d - c
+            tm["record"][i] = e - d
+        # mean of the fastest 90 % of steps per stage: robust to preemption on a shared
+        # machine, and still includes the Verlet rebuilds (about one step in eight) and the
+        # sampled metrics (one batch in ten); record is a mean over all steps (1 in 10 calls)
+        keep = int(0.9 * steps)
+        for s in STAGES:
+            val = tm[s].mean() if s == "record" else np.sort(tm[s])[:keep].mean()
+            best[s] = min(best[s], val * 1e6)
+        a = time.perf_counter()
+        radio.metrics()
+        best["metrics_call"] = min(best.get("metrics_call", np.inf),
+                                   (time.perf_counter() - a) * 1e6)
         links = (radio.stats.attempted - att0) / steps
-        rebuild_every = steps / max(radio.rebuilds - 1, 1)
-    return {"n": n, "broadcast_us": best_b, "estimate_us": best_e, "links": links,
+        rebuild_every = steps / max(radio.rebuilds - reb0, 1)
+    best["total"] = sum(best[s] for s in STAGES)
+    return {"n": n, "backend": backend, **best, "links": links,
             "rebuild_every_steps": rebuild_every}
+
+
+COLD = r"""
+import time, numpy as np, simpy
+t0 = time.perf_counter()
+from cosim.network import Radio, RadioParams
+from cosim.network import _kernels as K
+t_imp = time.perf_counter() - t0
+n = 20
+th = np.arange(n) * 2 * np.pi / n
+x, y = 300 * np.cos(th), 300 * np.sin(th)
+tr = (x, y, np.full(n, 15.0), np.zeros(n), th + np.pi / 2, np.full(n, 0.05), np.ones(n, bool))
+res = {"import": t_imp}
+env = simpy.Environment()
+r = Radio(env, RadioParams(), n, np.random.default_rng(0))
+def clock(name, f, *a):
+    t = time.perf_counter(); f(*a); res[name] = time.perf_counter() - t
+clock("set_truth (set_truth, build_pairs, range_pairs)", r.set_truth, 0.0, *tr)
+clock("batch", env.run, 0.1)
+clock("estimate", r.estimate, np.arange(n), (np.arange(n) + 1) % n, 0.1)
+e = r.estimate(np.arange(n), (np.arange(n) + 1) % n, 0.1)
+clock("tracking_errors", r.record_tracking_error, 0.1, np.arange(n), np.arange(n), x, y,
+      tr[2], e)
+clock("_extrapolate1 (alone)", K._extrapolate1, 0., 0., 1., 0., 0., 0., 1., False, 0.2)
+print(repr(res))
+"""
+
+
+def cold_compile() -> dict[str, float]:
+    """First-call times in a fresh process: with an empty numba cache (compile) and with the
+    cache written by that run (load)."""
+    import ast
+    import os
+    import subprocess
+    import sys
+    import tempfile
+
+    out = {}
+    with tempfile.TemporaryDirectory() as cache:
+        env = dict(os.environ, NUMBA_CACHE_DIR=cache)
+        for label in ("cold (empty cache)", "cached"):
+            r = subprocess.run([sys.executable, "-c", COLD], env=env, capture_output=True,
+                               text=True, check=True)
+            out[label] = ast.literal_eval(r.stdout.strip().splitlines()[-1])
+    return out
 
 
 def bench_build(n: int, method: str, reps: int = 20) -> float:
@@ -77,26 +148,36 @@ def bench_build(n: int, method: str, reps: int = 20) -> float:
 
 
 def main() -> None:
-    print("Verlet-list build (best of 20), us:")
+    print("first calls in a fresh process, s:")
+    for label, d in cold_compile().items():
+        print(f"  {label}: " + ", ".join(f"{k} {v:.3f}" for k, v in d.items()))
+    print("\nVerlet-list build of the numpy reference (best of 20), us:")
     for n in (50, 96, 150, 300):
         print(f"  n={n:5d}  dense {bench_build(n, 'dense'):8.1f}  kdtree "
               f"{bench_build(n, 'kdtree'):8.1f}")
-    res = [bench(150, 600), bench(1500, 100)]
-    print("\nper SUMO step (best of 3), us:")
-    for r in res:
-        n = r["n"]
-        tot = r["broadcast_us"] + r["estimate_us"]
-        print(f"  n={n:5d}  broadcast {r['broadcast_us']:8.1f}  estimate(n leaders) "
-              f"{r['estimate_us']:7.1f}  total {tot:8.1f}  = {tot / n:.3f} us/vehicle/step;"
-              f"  links/step {r['links']:.0f}  ({r['broadcast_us'] / r['links'] * 1e3:.1f} ns"
-              f"/link)  Verlet rebuild every {r['rebuild_every_steps']:.1f} steps")
-    a, b = res
-    per_a = (a["broadcast_us"] + a["estimate_us"]) / a["n"]
-    per_b = (b["broadcast_us"] + b["estimate_us"]) / b["n"]
-    print(f"\nscaling: cost per vehicle at 1500 / at 150 = {per_b / per_a:.2f} (1.0 = linear); "
-          f"links per vehicle {a['links'] / a['n']:.1f} vs {b['links'] / b['n']:.1f}")
-    print("reference: SUMO step at 150 vehicles ~230 us (PERFORMANCE.md); radio share "
-          f"{(a['broadcast_us'] + a['estimate_us']) / 230:.0%} of it")
+    res = {}
+    for n, steps in ((150, 600), (1500, 100)):
+        for backend in ("numpy", "numba"):
+            res[n, backend] = bench(n, steps, backend)
+    print("\nper SUMO step (best of 3 runs, each the mean of the fastest 90 % of steps), us:")
+    print(f"  {'n':>5s} {'backend':8s} " + " ".join(f"{s:>10s}" for s in STAGES)
+          + f" {'total':>9s} {'us/veh':>7s} {'metrics()':>9s}")
+    for (n, backend), r in res.items():
+        print(f"  {n:5d} {backend:8s} " + " ".join(f"{r[s]:10.1f}" for s in STAGES)
+              + f" {r['total']:9.1f} {r['total'] / n:7.3f} {r['metrics_call']:9.1f}")
+    for n in (150, 1500):
+        a, b = res[n, "numpy"], res[n, "numba"]
+        print(f"  n={n}: numba / numpy = {b['total'] / a['total']:.3f} (total); "
+              + ", ".join(f"{s} {b[s] / a[s]:.3f}" for s in STAGES)
+              + f"; links/step {b['links']:.0f} ({b['batch'] / b['links'] * 1e3:.2f} ns/link),"
+              f" Verlet rebuild every {b['rebuild_every_steps']:.1f} steps")
+    for backend in ("numpy", "numba"):
+        a, b = res[150, backend], res[1500, backend]
+        print(f"scaling ({backend}): cost per vehicle at 1500 / at 150 = "
+              f"{(b['total'] / 1500) / (a['total'] / 150):.2f} (1.0 = linear); links per "
+              f"vehicle {a['links'] / 150:.1f} vs {b['links'] / 1500:.1f}")
+    print("budget (issue 4, lead's brief): radio <= ~70 us/step at 150 vehicles (15 % of a "
+          f"~480 us/step DIL run): numba total {res[150, 'numba']['total']:.1f} us/step")
 
 
 if __name__ == "__main__":

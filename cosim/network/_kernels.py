@@ -14,14 +14,16 @@ between numpy's and LLVM's implementations).
 - :func:`range_pairs`: the range test alone (after a rebuild).
 - :func:`batch`: one broadcast batch: the senders' ring-buffer row, the loss decision of every
   directed link from the loss bytes (or uniforms), ``last_rx`` updates, the totals and the
-  sampled per-link histograms; links whose byte ties the threshold are returned for
-  :func:`ties`, which finishes them with the uniforms drawn after the bytes.
+  sampled per-link histograms; when a byte ties the threshold it returns and is called again
+  (phase 1) with the uniforms drawn after the bytes.
 - :func:`estimate`: gather each (host, target) track and extrapolate it (constant acceleration
   or constant speed, constant curvature), NaN where invalid.
 - :func:`tracking_errors`: score estimates against the truth into the age-binned accumulators.
 
 All kernels are ``@numba.njit(cache=True)`` without fastmath or parallel; arguments always have
-the same dtypes (float64, int64, int32 for ``last_rx``, uint8 for the loss bytes, bool).
+the same dtypes (float64, int64, int32 for ``last_rx``, uint8 for the loss bytes, bool). Hot
+loops call no jitted helper that takes arrays: such a call reference-counts each array
+argument (atomic operations), ~45-90 ns per link here, even with ``inline="always"``.
 """
 
 from __future__ import annotations
@@ -35,8 +37,9 @@ _TINY = 1e-300  # same guard as cosim.network.estimator
 
 
 @numba.njit(cache=True)
-def _extrapolate1(x, y, v, a, h, w, dt, constant_speed, max_curvature, out, col):
-    """Scalar :func:`cosim.network.estimator.extrapolate`; writes rows 0..5 of ``out[:, col]``."""
+def _extrapolate1(x, y, v, a, h, w, dt, constant_speed, max_curvature):
+    """Scalar :func:`cosim.network.estimator.extrapolate`: (x, y, speed, accel, heading,
+    yaw_rate) after ``dt`` (scalars only: no array reference counting per call)."""
     if constant_speed:
         v_end = v + 0.0 * dt
         s = v * dt
@@ -45,8 +48,6 @@ def _extrapolate1(x, y, v, a, h, w, dt, constant_speed, max_curvature, out, col)
         v_lin = a * dt + v
         stopped = v_lin <= 0.0 and a <= 0.0
         v_end = v_lin if v_lin >= 0.0 else 0.0
-        if v_lin != v_lin:
-            v_end = v_lin
         if stopped:
             s = v * v / max(-2.0 * a, _TINY)
             a_out = 0.0
@@ -60,16 +61,10 @@ def _extrapolate1(x, y, v, a, h, w, dt, constant_speed, max_curvature, out, col)
         kappa = -max_curvature
     half = kappa * s * 0.5
     sinc = math.sin(half) / half if half != 0.0 else 1.0
-    if half != half:
-        sinc = half
     chord = s * sinc
     ang = h + half
-    out[0, col] = x + chord * math.cos(ang)
-    out[1, col] = y + chord * math.sin(ang)
-    out[2, col] = v_end
-    out[3, col] = a_out
-    out[4, col] = ang + half
-    out[5, col] = kappa * v_end
+    return (x + chord * math.cos(ang), y + chord * math.sin(ang), v_end, a_out, ang + half,
+            kappa * v_end)
 
 
 @numba.njit(cache=True)
@@ -216,87 +211,85 @@ def build_pairs(x, y, active, reach):
 
 
 @numba.njit(cache=True)
-def _account(ok, sender_host_d2, g, last_rx, host, sender, n, counts, sample, dist_hist,
-             gap_hist, inv_bin, n_dist, n_gap):
-    """One attempted directed link: totals, last_rx update, sampled histograms."""
-    counts[1] += 1
-    flat = host * n + sender
-    old = last_rx[flat]
-    if ok:
-        counts[2] += 1
-        last_rx[flat] = g
-    if sample:
-        db = np.int64(math.sqrt(sender_host_d2) * inv_bin)
-        if db > n_dist - 1:
-            db = n_dist - 1
-        dist_hist[2 * db + (1 if ok else 0)] += 1
-        if ok and old >= 0:
-            gap = g - old
-            if gap > n_gap + 1:
-                gap = n_gap + 1
-            gap_hist[gap] += 1
-
-
-@numba.njit(cache=True)
-def batch(g, row, sb, sub_mode, active, sub_index, truth, t_truth, buf, buf_tref, buf_slot,
-          in_a, in_b, in_d2, m_in, lossbytes, lo, nakagami, uniforms, per, fading2, last_rx, n,
-          counts, sample, dist_hist, gap_hist, inv_bin, n_dist, n_gap, ties):
+def batch(phase, g, row, sb, sub_mode, active, sub_index, truth, t_truth, buf, buf_tref,
+          buf_slot, in_a, in_b, in_d2, m_in, lossbytes, lo, frac, nakagami, uniforms, per,
+          fading2, last_rx, n, counts, sample, dist_hist, gap_hist, inv_bin, n_dist, n_gap,
+          ties, nt_in):
     """Send batch ``g`` (slot) of sub-batch ``sb`` and deliver it; returns the number of ties.
 
-    ``counts`` = [broadcasts, attempted, delivered]. Constant loss: link i (0 <= i < 2 m_in;
-    first all a -> b, then all b -> a, pairs in list order) is lost when ``lossbytes[i] < lo``,
-    delivered when greater; equal bytes are written to ``ties`` (in link order) and left for
-    :func:`ties`. Nakagami: delivered when ``uniforms[i]`` < (1 - per) P_nak(d).
+    Directed link i (0 <= i < 2 m_in): first every a -> b link of the in-range pairs, in list
+    order, then every b -> a link; links whose sender does not send in sub-batch ``sb`` are
+    not attempted. ``counts`` = [broadcasts, attempted, delivered].
+
+    ``phase`` 0: write the senders' ring-buffer row, then decide and apply every link.
+    Constant loss: lost when ``lossbytes[i] < lo``, delivered when greater; a byte equal to
+    ``lo`` is a tie, left undecided and listed in ``ties`` (in link order, attempted or not:
+    the reference draws a uniform for each). Nakagami: delivered when ``uniforms[i]`` <
+    (1 - per) P_nak(d). ``phase`` 1 (when phase 0 returned ties): decide the ``nt_in`` tied
+    links with the uniforms drawn after the bytes (``uniforms[j]`` < ``frac``: lost) and
+    apply them. Applying a link: totals, ``last_rx[host, sender] = g`` when delivered, and
+    when ``sample`` the distance and inter-reception-gap histograms.
+
+    (One loop body for both phases rather than a helper: a call of a jitted helper with array
+    arguments reference-counts each array, ~45 ns per link, more than the work itself.)
     """
-    n_rows = active.shape[0]
-    for i in range(n_rows):
-        snd = active[i] and (not sub_mode or sub_index[i] == sb)
-        if snd:
-            counts[0] += 1
-        if snd or not sub_mode:
-            for f in range(6):
-                buf[f, row, i] = truth[f, i]
-            buf_tref[row, i] = t_truth
-            buf_slot[row, i] = g if snd else -1
+    if phase == 0:
+        for i in range(active.shape[0]):
+            snd = active[i] and (not sub_mode or sub_index[i] == sb)
+            if snd:
+                counts[0] += 1
+            if snd or not sub_mode:
+                for f in range(6):
+                    buf[f, row, i] = truth[f, i]
+                buf_tref[row, i] = t_truth
+                buf_slot[row, i] = g if snd else -1
+        count = 2 * m_in
+    else:
+        count = nt_in
     nt = 0
-    for i in range(2 * m_in):
-        q = i if i < m_in else i - m_in
-        sender = in_a[q] if i < m_in else in_b[q]
-        host = in_b[q] if i < m_in else in_a[q]
-        d2 = in_d2[q]
-        if nakagami:
-            if sub_mode and sub_index[sender] != sb:
-                continue
-            u = d2 / fading2
-            ok = uniforms[i] < (1.0 - per) * (math.exp(-3.0 * u) * (1.0 + 3.0 * u + 4.5 * u * u))
+    att = 0
+    dlv = 0
+    for jj in range(count):
+        i = jj if phase == 0 else ties[jj]
+        first = i < m_in
+        q = i if first else i - m_in
+        sender = in_a[q] if first else in_b[q]
+        if phase == 0:
+            if nakagami:
+                u = in_d2[q] / fading2
+                p_ok = (1.0 - per) * (math.exp(-3.0 * u) * (1.0 + 3.0 * u + 4.5 * u * u))
+                ok = uniforms[i] < p_ok
+            else:
+                byte = np.int64(lossbytes[i])
+                if byte == lo:
+                    ties[nt] = i
+                    nt += 1
+                    continue
+                ok = byte > lo
         else:
-            byte = np.int64(lossbytes[i])
-            if byte == lo:  # every tie draws its uniform, attempted or not (as the reference)
-                ties[nt] = i
-                nt += 1
-                continue
-            if sub_mode and sub_index[sender] != sb:
-                continue
-            ok = byte > lo
-        _account(ok, d2, g, last_rx, host, sender, n, counts, sample, dist_hist, gap_hist,
-                 inv_bin, n_dist, n_gap)
-    return nt
-
-
-@numba.njit(cache=True)
-def ties(ties_idx, nt, uniforms, frac, g, sb, sub_mode, sub_index, in_a, in_b, in_d2, m_in,
-         last_rx, n, counts, sample, dist_hist, gap_hist, inv_bin, n_dist, n_gap):
-    """Finish the tied links of :func:`batch`: lost when ``uniforms[j] < frac``."""
-    for j in range(nt):
-        i = ties_idx[j]
-        q = i if i < m_in else i - m_in
-        sender = in_a[q] if i < m_in else in_b[q]
-        host = in_b[q] if i < m_in else in_a[q]
+            ok = not uniforms[jj] < frac
         if sub_mode and sub_index[sender] != sb:
             continue
-        ok = not (uniforms[j] < frac)
-        _account(ok, in_d2[q], g, last_rx, host, sender, n, counts, sample, dist_hist, gap_hist,
-                 inv_bin, n_dist, n_gap)
+        host = in_b[q] if first else in_a[q]
+        att += 1
+        flat = host * n + sender
+        old = last_rx[flat]
+        if ok:
+            dlv += 1
+            last_rx[flat] = g
+        if sample:
+            db = np.int64(math.sqrt(in_d2[q]) * inv_bin)
+            if db > n_dist - 1:
+                db = n_dist - 1
+            dist_hist[2 * db + (1 if ok else 0)] += 1
+            if ok and old >= 0:
+                gap = g - old
+                if gap > n_gap + 1:
+                    gap = n_gap + 1
+                gap_hist[gap] += 1
+    counts[1] += att
+    counts[2] += dlv
+    return nt
 
 
 @numba.njit(cache=True)
@@ -308,7 +301,6 @@ def estimate(hosts, targets, t, last_rx, phase, buf, buf_tref, buf_slot, length,
     n = last_rx.shape[0]
     K = buf_slot.shape[0]
     nan = np.nan
-    tmp = np.empty((6, 1))
     for i in range(hosts.shape[0]):
         h = hosts[i]
         tg = targets[i]
@@ -334,15 +326,20 @@ def estimate(hosts, targets, t, last_rx, phase, buf, buf_tref, buf_slot, length,
                 out[f, i] = nan
             continue
         tref = buf_tref[r, tg]
-        if constant_speed:
-            _extrapolate1(buf[0, r, tg], buf[1, r, tg], buf[2, r, tg], buf[3, r, tg],
-                          buf[4, r, tg], buf[5, r, tg], t_tx - tref, False, max_curvature,
-                          tmp, 0)
-            _extrapolate1(tmp[0, 0], tmp[1, 0], tmp[2, 0], tmp[3, 0], tmp[4, 0], tmp[5, 0],
-                          age, True, max_curvature, out, i)
+        x0 = buf[0, r, tg]
+        y0 = buf[1, r, tg]
+        v0 = buf[2, r, tg]
+        a0 = buf[3, r, tg]
+        h0 = buf[4, r, tg]
+        w0 = buf[5, r, tg]
+        if constant_speed:  # rebuild the sent message, then constant speed from it
+            x0, y0, v0, a0, h0, w0 = _extrapolate1(x0, y0, v0, a0, h0, w0, t_tx - tref, False,
+                                                   max_curvature)
+            e = _extrapolate1(x0, y0, v0, a0, h0, w0, age, True, max_curvature)
         else:
-            _extrapolate1(buf[0, r, tg], buf[1, r, tg], buf[2, r, tg], buf[3, r, tg],
-                          buf[4, r, tg], buf[5, r, tg], t - tref, False, max_curvature, out, i)
+            e = _extrapolate1(x0, y0, v0, a0, h0, w0, t - tref, False, max_curvature)
+        for f in range(6):
+            out[f, i] = e[f]
         out[6, i] = length[tg]
     return -1
 

@@ -478,18 +478,17 @@ class Radio:
                 lossbytes = self._loss_bytes(k)
         st = self.stats
         sample = self.batches % self.params.metrics_every == 0
-        nt = _kernels.batch(
-            g, g % self.K, sb, sub != 1, self.active, self.sub_index, self.truth, self.t_truth,
-            self.buf, self.buf_tref, self.buf_slot, self._in_a, self._in_b, self._in_d2, m,
-            lossbytes, self._lo, self._nakagami, uni, self.params.per, self._fading2,
-            self._last_rx_flat, self.n, st.counts, sample, st.dist_hist, st.gap_hist,
-            st.inv_bin, st.n_dist, st.n_gap, self._ties)
-        if nt:
-            _kernels.ties(
-                self._ties, nt, self.rng.random(nt), self._frac, g, sb, sub != 1,
-                self.sub_index, self._in_a, self._in_b, self._in_d2, m, self._last_rx_flat,
-                self.n, st.counts, sample, st.dist_hist, st.gap_hist, st.inv_bin, st.n_dist,
-                st.n_gap)
+        args = [0, g, g % self.K, sb, sub != 1, self.active, self.sub_index, self.truth,
+                self.t_truth, self.buf, self.buf_tref, self.buf_slot, self._in_a, self._in_b,
+                self._in_d2, m, lossbytes, self._lo, self._frac, self._nakagami, uni,
+                self.params.per, self._fading2, self._last_rx_flat, self.n, st.counts, sample,
+                st.dist_hist, st.gap_hist, st.inv_bin, st.n_dist, st.n_gap, self._ties, 0]
+        nt = _kernels.batch(*args)
+        if nt:  # bytes equal to the threshold: one uniform each, drawn after all the bytes
+            args[0] = 1
+            args[20] = self.rng.random(nt)
+            args[-1] = nt
+            _kernels.batch(*args)
 
     def _estimate_numba(self, hosts: np.ndarray, targets: np.ndarray, t: float) -> TrackEstimate:
         """:meth:`estimate` in one kernel call."""

@@ -182,9 +182,8 @@ def test_scalar_extrapolation_equals_numpy(s):
     w = c * v
     ref = extrapolate(np.full(1, 3.0), np.full(1, -2.0), np.full(1, v), np.full(1, a),
                       np.full(1, h), np.full(1, w), dt, constant_speed=cs, max_curvature=0.2)
-    out = np.empty((6, 1))
-    K._extrapolate1(3.0, -2.0, v, a, h, w, dt, cs, 0.2, out, 0)
-    np.testing.assert_allclose(out[:, 0], np.array(ref)[:, 0], rtol=1e-12, atol=1e-12)
+    out = K._extrapolate1(3.0, -2.0, v, a, h, w, dt, cs, 0.2)
+    np.testing.assert_allclose(out, np.array(ref)[:, 0], rtol=1e-12, atol=1e-12)
 
 
 def test_estimate_rejects_rows_out_of_range(ring_truth):
