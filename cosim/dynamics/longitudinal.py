@@ -51,9 +51,11 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from types import SimpleNamespace
 
 import numpy as np
 
+from cosim.dynamics._kernels import pack_tables, step_kernel
 from cosim.dynamics.params import GRAVITY, VehicleParams
 
 try:  # the compiled routine behind np.interp, without its Python wrapper (~0.5 us per call)
@@ -161,7 +163,7 @@ def _net_accel(v, gt, thr, brake, floor, t, res0, lo, hi, a, w, res):
     return a
 
 
-def step(
+def step_reference(
     state: DynamicsState,
     pedal,
     dt: float,
@@ -170,7 +172,11 @@ def step(
     substeps: int | None = None,
     out: DynamicsState | None = None,
 ) -> DynamicsState:
-    """Advance every vehicle by ``dt`` under a constant pedal.
+    """Advance every vehicle by ``dt`` under a constant pedal: the readable numpy reference.
+
+    Same signature and results as :func:`step` (which runs the compiled kernel
+    :func:`cosim.dynamics._kernels.step_kernel`); kept as the specification the kernel is
+    tested against. About 60 us per call for 150 vehicles.
 
     Parameters
     ----------
@@ -240,6 +246,110 @@ def step(
     np.maximum(v, t.zero, out=v)
     np.multiply(v, gt[0], out=out.rpm)
     np.maximum(out.rpm, floor, out=out.rpm)
+    return out
+
+
+_F64 = np.dtype(np.float64)
+_I64 = np.dtype(np.int64)
+
+
+def _kernel_tables(params: VehicleParams) -> SimpleNamespace:
+    """The packed tables of the compiled kernel, built once per params and kept in ``_tables``."""
+    t = params._tables
+    gtab, ttab, btab, coef = pack_tables(t)
+    res0, lo, hi = t.level
+    kt = SimpleNamespace(
+        gtab=gtab, ttab=ttab, btab=btab, coef=coef,
+        level=np.array([[float(res0)], [float(lo)], [float(hi)]]),
+        substeps=max(1, math.ceil(0.1 / params.max_substep - 1e-9)),  # for the usual dt = 0.1 s
+        max_substep=params.max_substep,
+        work=np.empty((5, 256)),  # kernel scratch, grown on demand
+    )
+    t.kernel = kt
+    return kt
+
+
+def _road(params: VehicleParams, grade, n: int) -> np.ndarray:
+    """(3, 1) or (3, n) float64: resistance and tyre limits per mass for a non-level grade."""
+    res0, lo, hi = _grade_terms(params, grade)
+    if np.ndim(res0) == 0:
+        return np.array([[float(res0)], [float(lo)], [float(hi)]])
+    road = np.empty((3, n))
+    road[0], road[1], road[2] = res0, lo, hi  # broadcasts a (1,) grade as well
+    return road
+
+
+def step(
+    state: DynamicsState,
+    pedal,
+    dt: float,
+    params: VehicleParams,
+    grade=0.0,
+    substeps: int | None = None,
+    out: DynamicsState | None = None,
+) -> DynamicsState:
+    """Advance every vehicle by ``dt`` under a constant pedal (one compiled kernel call).
+
+    Results equal those of :func:`step_reference`, the numpy specification (to a few ulp).
+
+    Parameters
+    ----------
+    state : DynamicsState
+        Fleet state at the start of the step (n vehicles). Not modified unless it is ``out``.
+    pedal : (n,) float in [-1, 1]
+        Signed pedal: > 0 throttle, < 0 brake (-1 full brake); values outside are clipped.
+        A scalar applies to every vehicle.
+    dt : float, s
+        Step length (the SUMO step, typically 0.1 s).
+    params : VehicleParams
+        The car (shared by the fleet).
+    grade : float or (n,) float, -
+        Road grade tan(theta), positive uphill.
+    substeps : int, optional
+        Explicit-Euler sub-steps per call; default ``ceil(dt / params.max_substep)``.
+    out : DynamicsState, optional
+        Where to write the new state (may be ``state`` itself: in-place update, no allocation;
+        what the engine does). Its arrays must be float64 (gear int64) of length n.
+
+    Returns
+    -------
+    DynamicsState
+        The state after ``dt`` (``out`` if given).
+    """
+    if not dt > 0:
+        raise ValueError(f"dt = {dt!r} is invalid: must be > 0 s")
+    try:
+        kt = params._tables.kernel
+    except AttributeError:
+        kt = _kernel_tables(params)
+    if substeps is None:
+        substeps = kt.substeps if dt == 0.1 else max(1, math.ceil(dt / kt.max_substep - 1e-9))
+    elif substeps < 1:
+        raise ValueError(f"substeps = {substeps!r} is invalid: must be an integer >= 1")
+    speed = state.speed
+    n = speed.shape[0]
+    if out is None:
+        out = DynamicsState(speed.astype(_F64, copy=True), np.empty(n), state.gear.astype(_I64),
+                            np.empty(n))
+    elif out is not state:
+        np.copyto(out.speed, speed)
+        np.copyto(out.gear, state.gear)
+    if type(pedal) is not np.ndarray or pedal.dtype is not _F64 or pedal.ndim != 1:
+        # a writable C-contiguous float64 copy: the kernel's one compiled signature
+        pedal = np.broadcast_to(np.asarray(pedal, dtype=_F64), (n,)).copy()
+    if type(grade) is float or type(grade) is int:
+        road = kt.level if grade == 0 else _road(params, grade, n)
+    else:
+        road = _road(params, grade, n)
+    o_speed, o_accel, o_gear, o_rpm = out.speed, out.accel, out.gear, out.rpm
+    if not (pedal.shape[0] == n == o_speed.shape[0] == o_accel.shape[0] == o_gear.shape[0]
+            == o_rpm.shape[0]):
+        raise ValueError(f"pedal and state arrays must all have length {n} (the fleet size)")
+    work = kt.work
+    if work.shape[1] < n:
+        work = kt.work = np.empty((5, 2 * n))
+    step_kernel(o_speed, o_accel, o_gear, o_rpm, pedal, dt / substeps, substeps, road,
+                kt.gtab, kt.ttab, kt.btab, kt.coef, work)
     return out
 
 
