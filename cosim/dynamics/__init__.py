@@ -24,6 +24,7 @@ from cosim.dynamics.longitudinal import (
     reset,
     simulate,
     step,
+    step_reference,
 )
 from cosim.dynamics.params import GRAVITY, VehicleParams
 
@@ -41,6 +42,7 @@ __all__ = [
     "simulate",
     "steering_angle",
     "step",
+    "step_reference",
     "update_heading",
     "wrap_angle",
     "yaw_rate",

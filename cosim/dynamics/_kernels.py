@@ -38,7 +38,8 @@ import math
 import numba
 import numpy as np
 
-_JIT = {"cache": True, "error_model": "numpy", "nogil": True}
+# no nogil: the wrapper shares one scratch buffer per VehicleParams, the GIL keeps calls apart
+_JIT = {"cache": True, "error_model": "numpy"}
 
 
 @numba.njit(inline="always", **_JIT)

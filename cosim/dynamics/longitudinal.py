@@ -3,6 +3,12 @@
 MODEL.md section 5. All vehicles are advanced at once: every quantity is an ``(n,)`` array, one row
 per vehicle, and the fleet shares one :class:`~cosim.dynamics.params.VehicleParams`.
 
+:func:`step` (the hot path, once per SUMO step) is one call of the compiled numba kernel
+:func:`cosim.dynamics._kernels.step_kernel`; :func:`step_reference` is the same step in numpy, the
+readable specification the kernel is tested against (equal to the last bit on the tests' random
+states). :func:`acceleration`, :func:`init_state`, :func:`reset` and :func:`simulate` are not hot
+and stay in numpy (``simulate`` runs the kernel).
+
 Equations of one sub-step of length h (per vehicle; g_i = gear, i = i_g * i_final):
 
 - engine speed  n_e = max(v * i / r * 60/(2 pi), n_floor),  n_floor = n_idle + p_thr (n_launch - n_idle)
