@@ -131,10 +131,55 @@ def set_truth(x, y, v, a, h, w, on, sub_index, truth, active, n_snd_sub, force, 
 
 
 @numba.njit(cache=True)
+def _cell_pairs(store, x, y, rows, cx, cy, mx, my, ny, ukey, ustart, nu, srow, reach2, pa, pb):
+    """Count (``store`` False) or write the pairs of :func:`build_pairs`, unsorted; returns the
+    count. (Two passes into fixed arrays: an array re-bound inside a loop is reference-counted
+    at every use.)"""
+    p = 0
+    for i in range(rows.shape[0]):
+        a = rows[i]
+        xa = x[a]
+        ya = y[a]
+        for ddx in range(-1, 2):
+            ix = cx[i] + ddx
+            if ix < 0 or ix > mx:
+                continue
+            for ddy in range(-1, 2):
+                iy = cy[i] + ddy
+                if iy < 0 or iy > my:
+                    continue
+                kk = ix * ny + iy
+                lo = 0
+                hi = nu
+                while lo < hi:  # first distinct cell >= kk
+                    mid = (lo + hi) >> 1
+                    if ukey[mid] < kk:
+                        lo = mid + 1
+                    else:
+                        hi = mid
+                if lo == nu or ukey[lo] != kk:
+                    continue
+                for q in range(ustart[lo], ustart[lo + 1]):
+                    b = srow[q]
+                    if b > a:
+                        dx = xa - x[b]
+                        dy = ya - y[b]
+                        if dx * dx + dy * dy <= reach2:
+                            if store:
+                                pa[p] = a
+                                pb[p] = b
+                            p += 1
+    return p
+
+
+@numba.njit(cache=True)
 def build_pairs(x, y, active, reach):
     """All active pairs (a, b), a < b, within ``reach`` (m), sorted by (a, b): (p,) int64 twice.
 
-    Cell list with cells of side ``reach``: each row looks at the 3 x 3 cells around its own.
+    Cell list with cells of side ``reach``: the active rows sorted (stably) by cell, the
+    distinct cells and where each starts; each row looks at the 3 x 3 cells around its own
+    (binary search among the distinct cells) and keeps the rows b > a within reach; the pairs
+    are then put in lexicographic order by two stable counting sorts (by b, then by a).
     """
     rows = np.flatnonzero(active)
     m = rows.shape[0]
@@ -159,62 +204,58 @@ def build_pairs(x, y, active, reach):
     ny = my + 1
     key = cx * ny + cy
     order = np.argsort(key, kind="mergesort")
-    sk = key[order]
     srow = rows[order]
+    # distinct cells (ascending) and the start of each in srow; ustart[nu] = m
+    ukey = np.empty(m, np.int64)
+    ustart = np.empty(m + 1, np.int64)
+    nu = 0
+    for q in range(m):
+        kq = key[order[q]]
+        if nu == 0 or kq != ukey[nu - 1]:
+            ukey[nu] = kq
+            ustart[nu] = q
+            nu += 1
+    ustart[nu] = m
     reach2 = reach * reach
-    cap = 8 * m
-    pa = np.empty(cap, np.int64)
-    pb = np.empty(cap, np.int64)
-    tmp = np.empty(m, np.int64)
-    p = 0
-    for i in range(m):
-        a = rows[i]
-        xa = x[a]
-        ya = y[a]
-        c = 0
-        for ddx in range(-1, 2):
-            ix = cx[i] + ddx
-            if ix < 0 or ix > mx:
-                continue
-            for ddy in range(-1, 2):
-                iy = cy[i] + ddy
-                if iy < 0 or iy > my:
-                    continue
-                kk = ix * ny + iy
-                lo = np.searchsorted(sk, kk)
-                hi = np.searchsorted(sk, kk, side="right")
-                for q in range(lo, hi):
-                    b = srow[q]
-                    if b > a:
-                        dx = xa - x[b]
-                        dy = ya - y[b]
-                        if dx * dx + dy * dy <= reach2:
-                            tmp[c] = b
-                            c += 1
-        if c == 0:
-            continue
-        cand = np.sort(tmp[:c])
-        if p + c > cap:
-            while p + c > cap:
-                cap *= 2
-            pa2 = np.empty(cap, np.int64)
-            pb2 = np.empty(cap, np.int64)
-            pa2[:p] = pa[:p]
-            pb2[:p] = pb[:p]
-            pa = pa2
-            pb = pb2
-        for q in range(c):
-            pa[p] = a
-            pb[p] = cand[q]
-            p += 1
-    return pa[:p].copy(), pb[:p].copy()
+    p = _cell_pairs(False, x, y, rows, cx, cy, mx, my, ny, ukey, ustart, nu, srow, reach2,
+                    np.empty(0, np.int64), np.empty(0, np.int64))
+    pa = np.empty(p, np.int64)
+    pb = np.empty(p, np.int64)
+    _cell_pairs(True, x, y, rows, cx, cy, mx, my, ny, ukey, ustart, nu, srow, reach2, pa, pb)
+    # lexicographic order: stable counting sort by b, then by a (O(p + n))
+    n = x.shape[0]
+    cnt = np.zeros(n + 1, np.int64)
+    sa = np.empty(p, np.int64)
+    sbb = np.empty(p, np.int64)
+    for q in range(p):
+        cnt[pb[q] + 1] += 1
+    for v in range(n):
+        cnt[v + 1] += cnt[v]
+    for q in range(p):
+        w = cnt[pb[q]]
+        cnt[pb[q]] = w + 1
+        sa[w] = pa[q]
+        sbb[w] = pb[q]
+    cnt[:] = 0
+    for q in range(p):
+        cnt[sa[q] + 1] += 1
+    for v in range(n):
+        cnt[v + 1] += cnt[v]
+    out_a = np.empty(p, np.int64)
+    out_b = np.empty(p, np.int64)
+    for q in range(p):
+        w = cnt[sa[q]]
+        cnt[sa[q]] = w + 1
+        out_a[w] = sa[q]
+        out_b[w] = sbb[q]
+    return out_a, out_b
 
 
 @numba.njit(cache=True)
 def batch(phase, g, row, sb, sub_mode, active, sub_index, truth, t_truth, buf, buf_tref,
           buf_slot, in_a, in_b, in_d2, m_in, lossbytes, lo, frac, nakagami, uniforms, per,
           fading2, last_rx, n, counts, sample, dist_hist, gap_hist, inv_bin, n_dist, n_gap,
-          ties, nt_in):
+          ties, olds, nt_in):
     """Send batch ``g`` (slot) of sub-batch ``sb`` and deliver it; returns the number of ties.
 
     Directed link i (0 <= i < 2 m_in): first every a -> b link of the in-range pairs, in list
@@ -228,7 +269,8 @@ def batch(phase, g, row, sb, sub_mode, active, sub_index, truth, t_truth, buf, b
     (1 - per) P_nak(d). ``phase`` 1 (when phase 0 returned ties): decide the ``nt_in`` tied
     links with the uniforms drawn after the bytes (``uniforms[j]`` < ``frac``: lost) and
     apply them. Applying a link: totals, ``last_rx[host, sender] = g`` when delivered, and
-    when ``sample`` the distance and inter-reception-gap histograms.
+    when ``sample`` the distance and inter-reception-gap histograms (``olds``: scratch, the
+    previous ``last_rx`` of each link of the phase, -2 for links not applied).
 
     (One loop body for both phases rather than a helper: a call of a jitted helper with array
     arguments reference-counts each array, ~45 ns per link, more than the work itself.)
@@ -264,20 +306,33 @@ def batch(phase, g, row, sb, sub_mode, active, sub_index, truth, t_truth, buf, b
                 if byte == lo:
                     ties[nt] = i
                     nt += 1
+                    olds[jj] = -2
                     continue
                 ok = byte > lo
         else:
             ok = not uniforms[jj] < frac
         if sub_mode and sub_index[sender] != sb:
+            olds[jj] = -2
             continue
         host = in_b[q] if first else in_a[q]
         att += 1
         flat = host * n + sender
         old = last_rx[flat]
-        if ok:
-            dlv += 1
-            last_rx[flat] = g
-        if sample:
+        olds[jj] = old
+        # branchless: the loss outcome is random, a branch on it mispredicts a third of the time
+        dlv += ok
+        last_rx[flat] = g if ok else old
+    if sample:  # histograms in a pass of their own: in the loop above they slow every batch
+        for jj in range(count):
+            old = olds[jj]
+            if old == -2:
+                continue
+            i = jj if phase == 0 else ties[jj]
+            first = i < m_in
+            q = i if first else i - m_in
+            sender = in_a[q] if first else in_b[q]
+            host = in_b[q] if first else in_a[q]
+            ok = last_rx[host * n + sender] == g  # g is new: only this batch wrote it
             db = np.int64(math.sqrt(in_d2[q]) * inv_bin)
             if db > n_dist - 1:
                 db = n_dist - 1

@@ -238,6 +238,7 @@ class Radio:
         self._in_b = np.zeros(0, dtype=np.int64)
         self._in_d2 = np.zeros(0)
         self._ties = np.zeros(0, dtype=np.int64)
+        self._olds = np.zeros(0, dtype=np.int64)
         self._m_in = 0
         self._n_snd_sub = np.zeros(self.sub, dtype=np.int64)
         self._nakagami = params.loss_model == "nakagami"
@@ -452,6 +453,7 @@ class Radio:
             self._in_b = np.zeros(cap, dtype=np.int64)
             self._in_d2 = np.zeros(cap)
             self._ties = np.zeros(2 * cap, dtype=np.int64)
+            self._olds = np.zeros(2 * cap, dtype=np.int64)
         np.copyto(self._xb, self.truth[0])
         np.copyto(self._yb, self.truth[1])
         np.copyto(self._active_b, self.active)
@@ -482,7 +484,8 @@ class Radio:
                 self.t_truth, self.buf, self.buf_tref, self.buf_slot, self._in_a, self._in_b,
                 self._in_d2, m, lossbytes, self._lo, self._frac, self._nakagami, uni,
                 self.params.per, self._fading2, self._last_rx_flat, self.n, st.counts, sample,
-                st.dist_hist, st.gap_hist, st.inv_bin, st.n_dist, st.n_gap, self._ties, 0]
+                st.dist_hist, st.gap_hist, st.inv_bin, st.n_dist, st.n_gap, self._ties,
+                self._olds, 0]
         nt = _kernels.batch(*args)
         if nt:  # bytes equal to the threshold: one uniform each, drawn after all the bytes
             args[0] = 1
