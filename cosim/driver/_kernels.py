@@ -17,8 +17,8 @@ passes 12 arguments (numba's dispatch costs about 0.1 us per array argument):
   speed, own speed, attentive) and the filter ring (row ``F_RING + 4 L + j``);
 - ``i8`` (3, n) int8: state, foot, class; ``b`` (7, n) bool: the ``B_*`` rows;
 - ``idx`` int64: ring positions, lengths and the switches of :class:`DriverParams`;
-- ``par`` float64: the scalar parameters ``P_*``; ``table`` (2, m): the fuzzy curve table
-  (abscissae, values), built from scikit-fuzzy by :class:`cosim.driver.fuzzy.ArrayFuzzy`.
+- ``par`` float64: the scalar parameters ``P_*``; ``table`` (3, m): the fuzzy curve table
+  (abscissae, values, slopes; :func:`curve_table`), built from scikit-fuzzy by :class:`cosim.driver.fuzzy.ArrayFuzzy`.
 
 Compiled with ``numba.njit(cache=True)``: no fastmath, no parallel, so no reassociation or FMA
 contraction (results reproducible and equal to the reference).
@@ -78,13 +78,22 @@ def _power(r, delta):
     return r**delta
 
 
-@numba.njit(cache=True)
-def _interp(z, xp, fp, start, res, inv_h):
+def curve_table(xp: np.ndarray, fp: np.ndarray) -> np.ndarray:
+    """(3, m) table of the kernel's interpolation: abscissae, values and the segment slopes
+    (fp[j+1] - fp[j]) / (xp[j+1] - xp[j]) as numpy's interp computes them (last one 0)."""
+    slope = np.zeros_like(xp)
+    slope[:-1] = (fp[1:] - fp[:-1]) / (xp[1:] - xp[:-1])
+    return np.ascontiguousarray(np.stack([xp, fp, slope]))
+
+
+@numba.njit(cache=True, inline="always")
+def _interp(z, xp, fp, slopes, start, res, inv_h):
     """np.interp(z, xp, fp) for z in the segment [start, start + res) of the table.
 
     The segment's abscissae are (nearly) uniform with spacing 1 / inv_h: the bracketing index
     is guessed and then corrected against xp, so it is exactly the one numpy's binary search
-    finds; the interpolation formula and its NaN fallbacks are numpy's.
+    finds; the interpolation formula (with the precomputed slope: the same number numpy
+    computes on the fly) and its NaN fallbacks are numpy's.
     """
     if z != z:
         return z
@@ -102,7 +111,7 @@ def _interp(z, xp, fp, start, res, inv_h):
         j += 1
     if j == last or xp[j] == z:
         return fp[j]
-    slope = (fp[j + 1] - fp[j]) / (xp[j + 1] - xp[j])
+    slope = slopes[j]
     y = slope * (z - xp[j]) + fp[j]
     if y != y:
         y = slope * (z - xp[j + 1]) + fp[j + 1]
@@ -153,28 +162,58 @@ def driver_step(t, speed, accel, gap, leader_speed, present, f, i8, b, idx, par,
     comfortable = idx[X_COMFORTABLE] != 0
     xp = table[0]
     fp = table[1]
+    slopes = table[2]
     r_filt = F_RING + 4 * n_d
     inf = np.inf
 
+    # 1-D views of the state rows (cheaper indexing than f[row, i])
+    a_filt = f[F_A_FILT]
+    a_ref_row = f[F_A_REF]
+    alert_time = f[F_ALERT_TIME]
+    alpha_row = f[F_ALPHA]
+    b_distracted = b[B_DISTRACTED]
+    b_e_fresh = b[B_E_FRESH]
+    b_emergency = b[B_EMERGENCY]
+    b_fill_d = b[B_FILL_D]
+    b_fill_f = b[B_FILL_F]
+    b_mem_ok = b[B_MEM_OK]
+    b_pending = b[B_PENDING]
+    beta = f[F_BETA]
+    e_prev = f[F_E_PREV]
+    em_since = f[F_EM_SINCE]
+    i_cls = i8[I_CLS]
+    i_foot = i8[I_FOOT]
+    i_state = i8[I_STATE]
+    mem_gap = f[F_MEM_GAP]
+    mem_vl = f[F_MEM_VL]
+    offset = f[F_OFFSET]
+    p_gap = f[F_P_GAP]
+    p_v = f[F_P_V]
+    p_vl = f[F_P_VL]
+    pedal = f[F_PEDAL]
+    s0_row = f[F_S0]
+    switch_end = f[F_SWITCH_END]
+    tau = f[F_TAU]
+    v0 = f[F_V0]
     for i in range(n):
         v = speed[i]
-        dis = b[B_DISTRACTED, i]
+        dis = b_distracted[i]
         # 2. field of view (and distracted memory)
         g = gap[i]
         seen = present[i] and g <= (rng_dis if dis else rng_att)
         if memory:
-            blind = dis and (not seen) and b[B_MEM_OK, i]
-            f[F_MEM_GAP, i] += (f[F_MEM_VL, i] - v) * dt if blind else 0.0
+            blind = dis and (not seen) and b_mem_ok[i]
+            mem_gap[i] += (mem_vl[i] - v) * dt if blind else 0.0
             if seen:
-                f[F_MEM_GAP, i] = g
-                f[F_MEM_VL, i] = leader_speed[i]
-            b[B_MEM_OK, i] = seen or blind
+                mem_gap[i] = g
+                mem_vl[i] = leader_speed[i]
+            b_mem_ok[i] = seen or blind
             if seen:
                 s_gap = g
                 s_vl = leader_speed[i]
             elif blind:
-                s_gap = _max(f[F_MEM_GAP, i], 0.0)
-                s_vl = f[F_MEM_VL, i]
+                s_gap = _max(mem_gap[i], 0.0)
+                s_vl = mem_vl[i]
             else:
                 s_gap = inf
                 s_vl = v
@@ -189,14 +228,14 @@ def driver_step(t, speed, accel, gap, leader_speed, present, f, i8, b, idx, par,
         if n_d == 0:
             d_gap, d_vl, d_v, d_att = s_gap, s_vl, v, s_att
         else:
-            if b[B_FILL_D, i]:
+            if b_fill_d[i]:
                 for j in range(n_d):
                     r = F_RING + 4 * j
                     f[r, i] = s_gap
                     f[r + 1, i] = s_vl
                     f[r + 2, i] = v
                     f[r + 3, i] = s_att
-                b[B_FILL_D, i] = False
+                b_fill_d[i] = False
             r = F_RING + 4 * d_pos
             d_gap = f[r, i]
             d_vl = f[r + 1, i]
@@ -206,83 +245,83 @@ def driver_step(t, speed, accel, gap, leader_speed, present, f, i8, b, idx, par,
             f[r + 1, i] = s_vl
             f[r + 2, i] = v
             f[r + 3, i] = s_att
-        f[F_P_GAP, i] = d_gap
-        f[F_P_VL, i] = d_vl
-        f[F_P_V, i] = d_v
+        p_gap[i] = d_gap
+        p_vl[i] = d_vl
+        p_v[i] = d_v
         # 4. reference acceleration
         finite_gap = math.isfinite(d_gap)
         if anticipation:
             a_gap = _max(d_gap - T * (d_v - d_vl), 0.1) if finite_gap else inf
         else:
             a_gap = d_gap
-        s0 = f[F_S0, i]
-        alpha = f[F_ALPHA, i]
+        s0 = s0_row[i]
+        alpha = alpha_row[i]
         vv = _max(d_v if own_delayed else v, 0.0)
-        dyn = vv * f[F_TAU, i] + vv * (vv - d_vl) / (2.0 * math.sqrt(alpha * f[F_BETA, i]))
+        dyn = vv * tau[i] + vv * (vv - d_vl) / (2.0 * math.sqrt(alpha * beta[i]))
         ratio = (s0 + _max(dyn, 0.0)) / _max(a_gap, MIN_GAP)
-        a_ref = alpha * (1.0 - _power(vv / f[F_V0, i], delta) - ratio * ratio)
+        a_ref = alpha * (1.0 - _power(vv / v0[i], delta) - ratio * ratio)
         a_ref = _max(a_ref, -b_max)
         if hold and v <= stop and d_vl <= stop and d_gap <= hold_gap:
             a_ref = _min(a_ref, 0.0)
-        f[F_A_REF, i] = a_ref
+        a_ref_row[i] = a_ref
         # 5. filter, fuzzy-PD
         x = accel[i]
-        if b[B_FILL_F, i]:
+        if b_fill_f[i]:
             for j in range(n_f):
                 f[r_filt + j, i] = x
-            b[B_FILL_F, i] = False
+            b_fill_f[i] = False
         f[r_filt + f_pos, i] = x
         acc = f[r_filt, i]
         for j in range(1, n_f):
             acc += f[r_filt + j, i]
         a_f = acc * inv_w
-        f[F_A_FILT, i] = a_f
+        a_filt[i] = a_f
         da = a_ref - a_f
         e = da * (inv_a if da >= 0.0 else inv_b)
         e = _max(_min(e, 1.0), -1.0)
-        if b[B_E_FRESH, i]:
-            f[F_E_PREV, i] = e
-            b[B_E_FRESH, i] = False
-        z = _max(_min(e, 1.0), -1.0) + f[F_OFFSET, i]
-        rate = _interp(z, xp, fp, i8[I_CLS, i] * res, res, inv_h)
+        if b_e_fresh[i]:
+            e_prev[i] = e
+            b_e_fresh[i] = False
+        z = _max(_min(e, 1.0), -1.0) + offset[i]
+        rate = _interp(z, xp, fp, slopes, i_cls[i] * res, res, inv_h)
         rate = rate * rate_max
         rate = rate + kp * e
         dp = rate * dt
-        dp = dp + kd * (e - f[F_E_PREV, i])
-        f[F_E_PREV, i] = e
-        ped = f[F_PEDAL, i] + dp
+        dp = dp + kd * (e - e_prev[i])
+        e_prev[i] = e
+        ped = pedal[i] + dp
         ped = _max(_min(ped, 1.0), -1.0)
         # 6. pedal switch
-        foot = i8[I_FOOT, i]
+        foot = i_foot[i]
         if t_switch > 0.0:
-            if t < f[F_SWITCH_END, i] - EPS:
+            if t < switch_end[i] - EPS:
                 ped = 0.0
             elif (foot > 0 and ped < 0.0) or (foot < 0 and ped > 0.0):
                 foot = 1 if ped > 0.0 else -1
                 ped = 0.0
-                f[F_SWITCH_END, i] = t + t_switch
+                switch_end[i] = t + t_switch
         if ped > 0.0:
             foot = 1
         elif ped < 0.0:
             foot = -1
         # 7. alerts due, emergency
-        em = b[B_EMERGENCY, i]
-        if b[B_PENDING, i]:
-            t_act = f[F_ALERT_TIME, i] + t_alert
+        em = b_emergency[i]
+        if b_pending[i]:
+            t_act = alert_time[i] + t_alert
             if t >= t_act - t_switch - EPS:
                 if (foot > 0 or ped > 0.0) and t < t_act - EPS:
                     # the foot leaves the throttle to land on the brake exactly at t_act
                     ped = 0.0
                     foot = -1
-                    f[F_SWITCH_END, i] = t_act
+                    switch_end[i] = t_act
                 if t >= t_act - EPS:
                     em = True
-                    f[F_EM_SINCE, i] = t
-                    b[B_PENDING, i] = False
-                    f[F_ALERT_TIME, i] = np.nan
-                    f[F_SWITCH_END, i] = -inf
+                    em_since[i] = t
+                    b_pending[i] = False
+                    alert_time[i] = np.nan
+                    switch_end[i] = -inf
         if em:
-            if t - f[F_EM_SINCE, i] >= min_em - EPS:
+            if t - em_since[i] >= min_em - EPS:
                 attentive = d_att > 0.5
                 safe = attentive and (
                     math.isinf(d_gap) or (d_v <= d_vl and d_gap > s0)
@@ -291,18 +330,18 @@ def driver_step(t, speed, accel, gap, leader_speed, present, f, i8, b, idx, par,
                     closing = _max(d_v - d_vl, 0.0)
                     room = d_gap - s0 - closing * T
                     need = closing * closing / (2.0 * room) if room > 0.0 else inf
-                    safe = need <= f[F_BETA, i]
+                    safe = need <= beta[i]
                 if v <= stop or safe:
                     em = False
-                    f[F_EM_SINCE, i] = np.nan
+                    em_since[i] = np.nan
             if em:
                 ped = -1.0
                 foot = -1
-                f[F_SWITCH_END, i] = -inf
-        b[B_EMERGENCY, i] = em
-        f[F_PEDAL, i] = ped
-        i8[I_FOOT, i] = foot
-        i8[I_STATE, i] = 2 if em else (1 if finite_gap else 0)
+                switch_end[i] = -inf
+        b_emergency[i] = em
+        pedal[i] = ped
+        i_foot[i] = foot
+        i_state[i] = 2 if em else (1 if finite_gap else 0)
 
     if n_d > 0:
         idx[X_D_POS] = (d_pos + 1) % n_d

@@ -67,4 +67,10 @@ class MovingAverage(_History):
         self._backfill(x2)
         self._buf[self._i, 0] = x
         self._i = (self._i + 1) % self.length
-        return self._buf[:, 0].sum(axis=0) * (1.0 / self.length)
+        # slots added one after the other, slot 0 first (the compiled driver kernel's order;
+        # ndarray.sum may switch to pairwise summation, e.g. for a single row)
+        buf = self._buf
+        acc = buf[0, 0].copy()
+        for j in range(1, self.length):
+            acc += buf[j, 0]
+        return acc * (1.0 / self.length)

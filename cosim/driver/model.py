@@ -209,7 +209,7 @@ class DriverModel(_DriverBase):
         self.v0, self.s0, self.cls = f[K.F_V0], f[K.F_S0], i8[K.I_CLS]
 
         fis = ArrayFuzzy(self.cls, params)
-        self._table = np.ascontiguousarray(np.stack([fis._xp, fis._fp]))
+        self._table = K.curve_table(fis._xp, fis._fp)
         f[K.F_OFFSET] = fis.offset
         res = int(params.fuzzy_resolution)
         if self._table.shape[1] != 3 * res:

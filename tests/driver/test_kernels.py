@@ -13,7 +13,7 @@ import itertools
 
 import numpy as np
 import pytest
-from hypothesis import given, settings
+from hypothesis import example, given, settings
 from hypothesis import strategies as st
 
 from cosim.driver import DriverModel, DriverParams, ReferenceDriverModel
@@ -129,6 +129,9 @@ def test_every_switch_combination_identical(flags):
     frac=st.sampled_from([0.0, 0.03, 0.3]),
     resolution=st.sampled_from([101, 2001]),
 )
+# one row, 12-slot filter: ndarray.sum switches to pairwise summation there (found by Hypothesis)
+@example(seed=0, n=1, reaction=0.0, switch=0.0, window=1.2, alert_rt=0.0, min_em=0.0, frac=0.0,
+         resolution=101)
 def test_random_runs_identical(seed, n, reaction, switch, window, alert_rt, min_em, frac,
                                resolution):
     rng = np.random.default_rng(seed)
@@ -227,7 +230,7 @@ def test_views_stay_linked_to_the_kernel_state():
 def test_interp_matches_numpy_at_knots_edges_and_nan():
     m = DriverModel(random_population(3, np.random.default_rng(0)), DriverParams(), DT,
                     np.random.default_rng(0), 3.0, 8.0)
-    xp, fp = m._table
+    xp, fp, slopes = m._table
     res = DriverParams().fuzzy_resolution
     inv_h = (res - 1) / 2.0
     rng = np.random.default_rng(1)
@@ -236,7 +239,7 @@ def test_interp_matches_numpy_at_knots_edges_and_nan():
         z = np.concatenate([xp[start:start + res], rng.uniform(-1, 1, 5000) + 3.0 * k,
                             np.nextafter(xp[start + 1:start + res], -np.inf),
                             [3.0 * k - 1, 3.0 * k + 1, 3.0 * k, np.nan]])
-        got = np.array([K._interp(x, xp, fp, start, res, inv_h) for x in z])
+        got = np.array([K._interp(x, xp, fp, slopes, start, res, inv_h) for x in z])
         np.testing.assert_array_equal(got, np.interp(z, xp, fp))
 
 
