@@ -137,16 +137,23 @@ class Distraction:
             rows = np.flatnonzero(np.isnan(self.phase_end))
             self.start_rows(rows, t)
             self._unstarted = False
-        due = self.phase_end <= t
-        while due.any():
-            rows = np.flatnonzero(due)
+        end = self.phase_end
+        rows = np.flatnonzero(end <= t)
+        while rows.size:
+            # attentive periods for the rows whose episode ends, then episodes for the others
+            # (draws in this order, each in row order; size-0 draws consume nothing)
             was = self.distracted[rows]
-            dur = np.empty(rows.size)
-            nd = int(was.sum())
-            dur[was] = self._attentive(nd)
-            dur[~was] = self._episode(rows.size - nd)
+            nd = int(np.count_nonzero(was))
+            if nd == rows.size:
+                end[rows] += self._attentive(nd)
+            elif nd == 0:
+                end[rows] += self._episode(rows.size)
+            else:
+                dur = np.empty(rows.size)
+                dur[was] = self._attentive(nd)
+                dur[~was] = self._episode(rows.size - nd)
+                end[rows] += dur
             self.distracted[rows] = ~was
-            self.phase_end[rows] += dur
-            due = self.phase_end <= t
+            rows = rows[end[rows] <= t]  # only these can still be due
         self.next_end = float(self.phase_end.min()) if self.phase_end.size else np.inf
         return self.distracted
