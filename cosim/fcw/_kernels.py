@@ -335,12 +335,14 @@ def _bind(kernel, *scalars) -> Callable[..., np.ndarray]:
     return f
 
 
-def bind_none(params) -> Callable[..., np.ndarray]:
-    def f(R, vF, aF, vL, aL):
-        shape = np.broadcast_shapes(*(np.shape(x) for x in (R, vF, aF, vL, aL)))
-        return np.zeros(shape, dtype=bool)
+@_jit
+def none_kernel(R, vF, aF, vL, aL):
+    """(n,) bool, all False (the ``none`` algorithm)."""
+    return np.zeros(R.shape[0], np.bool_)
 
-    return f
+
+def bind_none(params) -> Callable[..., np.ndarray]:
+    return _bind(none_kernel)
 
 
 def bind_camp(params) -> Callable[..., np.ndarray]:

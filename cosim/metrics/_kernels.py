@@ -80,30 +80,63 @@ def histogram_add_kernel(counts, values, codes, lo, width):
     return 0
 
 
+# rows of WarningLog._f
+_T, _MIN, _TMIN, _CLOSED, _TTC_V, _THW_V, _TTC_T, _THW_T = range(8)
+
+
 @_jit
-def warning_update_kernel(o, t, horizon, eps, thr, ttc_all, collided, t_arr, host_arr,
-                          min_arr, tmin_arr, outcome_arr, closed_arr, censored_arr):
-    """Advance the open classification windows ``o`` (warning ids) to time ``t``, in place.
+def warning_add_kernel(n0, t, include_instant, hosts, ttc_v2v, thw_v2v, ttc_true, thw_true, f,
+                       host_arr, open_buf, n_open):
+    """Write k = hosts.size new warnings into columns n0.. of the buffers (capacity checked by
+    the caller) and append their ids to ``open_buf[n_open:]``. Returns the largest host row, or
+    -1 (nothing written) if a host row is negative."""
+    k = hosts.shape[0]
+    hmax = -1
+    for q in range(k):
+        if hosts[q] < 0:
+            return -1
+        if hosts[q] > hmax:
+            hmax = hosts[q]
+    for q in range(k):
+        w = n0 + q
+        f[_T, w] = t
+        host_arr[w] = hosts[q]
+        if include_instant:
+            f[_MIN, w] = ttc_true[q]
+            f[_TMIN, w] = np.nan if ttc_true[q] != ttc_true[q] else t
+        f[_TTC_V, w] = ttc_v2v[q]
+        f[_THW_V, w] = thw_v2v[q]
+        f[_TTC_T, w] = ttc_true[q]
+        f[_THW_T, w] = thw_true[q]
+        open_buf[n_open + q] = w
+    return hmax
+
+
+@_jit
+def warning_update_kernel(open_buf, n_open, t, horizon, eps, thr, ttc_all, collided, f,
+                          host_arr, outcome_arr, censored_arr):
+    """Advance the open classification windows ``open_buf[:n_open]`` (warning ids) to time
+    ``t``, in place.
 
     Folds each host's ground-truth TTC into its window minimum, classifies the windows that
-    expired or whose host collided, and compacts the still-open ids to the front of ``o``
-    (order kept). Returns the number of ids still open.
+    expired or whose host collided, and compacts the still-open ids to the front of
+    ``open_buf`` (order kept). Returns the number of ids still open.
     """
     keep = 0
     t_lo = t - eps
     nc = collided.shape[0]
-    for q in range(o.shape[0]):
-        w = o[q]
-        t0 = t_arr[w]
+    for q in range(n_open):
+        w = open_buf[q]
+        t0 = f[_T, w]
         h = host_arr[w]
         inside = t0 + horizon >= t_lo
         if inside and t > t0 + eps:
             val = ttc_all[h]
             if val == val:
-                cur = min_arr[w]
+                cur = f[_MIN, w]
                 if cur != cur or val < cur:
-                    min_arr[w] = val
-                    tmin_arr[w] = t
+                    f[_MIN, w] = val
+                    f[_TMIN, w] = t
         hit = False
         if nc and inside and t >= t0 - eps:
             for c in range(nc):
@@ -113,14 +146,14 @@ def warning_update_kernel(o, t, horizon, eps, thr, ttc_all, collided, t_arr, hos
         if hit or t >= t0 + horizon - eps:
             if hit:
                 outcome_arr[w] = 3
-            elif min_arr[w] <= thr:
+            elif f[_MIN, w] <= thr:
                 outcome_arr[w] = 1
             else:
                 outcome_arr[w] = 2
-            closed_arr[w] = t
+            f[_CLOSED, w] = t
             censored_arr[w] = False
         else:
-            o[keep] = w
+            open_buf[keep] = w
             keep += 1
     return keep
 

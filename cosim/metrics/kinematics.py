@@ -58,7 +58,7 @@ def time_headway_reference(gap, v) -> np.ndarray:
     gap = np.asarray(gap, dtype=float)
     v = np.asarray(v, dtype=float)
     ok = (v > 0.0) & (gap >= 0.0) & np.isfinite(gap)
-    with np.errstate(divide="ignore", invalid="ignore"):
+    with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
         return np.where(ok, gap / np.where(ok, v, 1.0), np.nan)
 
 
@@ -78,7 +78,7 @@ def ttc_reference(gap, v, v_leader) -> np.ndarray:
     """
     gap = np.asarray(gap, dtype=float)
     v = np.asarray(v, dtype=float)
-    with np.errstate(divide="ignore", invalid="ignore"):
+    with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
         closing = v - np.asarray(v_leader, dtype=float)
         ok = (v > 0.0) & (closing > 0.0) & (gap >= 0.0) & np.isfinite(gap)
         return np.where(ok, gap / np.where(ok, closing, 1.0), np.nan)

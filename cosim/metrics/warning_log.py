@@ -36,29 +36,18 @@ OUTCOMES = ("open", "positive", "false", "collision")
 """outcome codes 0..3"""
 
 _EPS = 1e-9
+_F64 = np.float64
 
 
-class _Grow:
-    """A growable 1-D numpy array (amortised doubling)."""
+def _vec(x, k: int) -> np.ndarray:
+    """x as a contiguous (k,) float64 array (a scalar is broadcast), copied if it is not one."""
+    if type(x) is np.ndarray and x.dtype == _F64 and x.shape == (k,):
+        return x
+    return np.ascontiguousarray(np.broadcast_to(np.asarray(x, dtype=_F64), (k,)))
 
-    def __init__(self, dtype, fill):
-        self.a = np.full(64, fill, dtype=dtype)
-        self.fill = fill
-        self.n = 0
 
-    def extend(self, x) -> None:
-        x = np.asarray(x, dtype=self.a.dtype).reshape(-1)
-        need = self.n + x.size
-        if need > self.a.size:
-            new = np.full(max(need, 2 * self.a.size), self.fill, dtype=self.a.dtype)
-            new[: self.n] = self.a[: self.n]
-            self.a = new
-        self.a[self.n: need] = x
-        self.n = need
-
-    @property
-    def view(self) -> np.ndarray:
-        return self.a[: self.n]
+# rows of the float buffer WarningLog._f (one column per warning)
+_T, _MIN, _TMIN, _CLOSED, _TTC_V, _THW_V, _TTC_T, _THW_T = range(8)
 
 
 class WarningLog:
@@ -71,7 +60,13 @@ class WarningLog:
     classes : sequence of str
         driver class names for integer class codes
     backend : "numba" or "numpy"
-        how ``update`` runs: compiled kernel (default) or the numpy reference
+        how ``add`` and ``update`` run: compiled kernels (default) or the numpy reference
+
+    Storage: growable buffers (amortised doubling), one column per warning: ``_f`` (8, cap)
+    float64 (time, window min TTC and its time, closing time, the four TTC / headway values),
+    ``_host`` int64, ``_outcome`` int8, ``_censored`` bool; the ids of the open windows in
+    ``_open_buf[:_n_open]`` (oldest first). Algorithm names, classes and vehicle ids are kept as
+    the chunks given to ``add`` and converted in :meth:`frame`.
     """
 
     def __init__(self, rule: WarningRuleParams | None = None,
@@ -82,25 +77,49 @@ class WarningLog:
         self.rule = WarningRuleParams() if rule is None else rule
         self._horizon = float(self.rule.horizon)
         self._thr = float(self.rule.ttc_threshold)
-        self._max_host = -1
+        self._instant = bool(self.rule.include_warning_instant)
         self.classes = tuple(classes)
-        self._t = _Grow(float, np.nan)
-        self._host = _Grow(np.int64, -1)
-        self._min = _Grow(float, np.nan)
-        self._t_min = _Grow(float, np.nan)
-        self._outcome = _Grow(np.int8, 0)
-        self._closed_at = _Grow(float, np.nan)
-        self._censored = _Grow(bool, False)
-        self._static: list[dict[str, np.ndarray]] = []
-        self._open = np.zeros(0, dtype=np.int64)
+        self._max_host = -1
+        self._n = 0
+        self._alloc(64)
+        self._open_buf = np.zeros(64, dtype=np.int64)
+        self._n_open = 0
+        self._chunks: list[tuple[int, object, object, object]] = []
+        """(k, algorithm, cls, host_ids) as given to add"""
+
+    def _alloc(self, cap: int) -> None:
+        f = np.full((8, cap), np.nan)
+        host = np.full(cap, -1, dtype=np.int64)
+        outcome = np.zeros(cap, dtype=np.int8)
+        censored = np.zeros(cap, dtype=bool)
+        n = self._n
+        if n:
+            f[:, :n] = self._f[:, :n]
+            host[:n] = self._host[:n]
+            outcome[:n] = self._outcome[:n]
+            censored[:n] = self._censored[:n]
+        self._f, self._host, self._outcome, self._censored = f, host, outcome, censored
 
     def __len__(self) -> int:
-        return self._t.n
+        return self._n
 
     @property
     def n_open(self) -> int:
         """Number of warnings whose classification window is still open."""
-        return int(self._open.size)
+        return self._n_open
+
+    @property
+    def _open(self) -> np.ndarray:
+        """(n_open,) int64 ids of the open windows (a view)."""
+        return self._open_buf[: self._n_open]
+
+    @_open.setter
+    def _open(self, ids: np.ndarray) -> None:
+        ids = np.asarray(ids, dtype=np.int64)
+        if ids.size > self._open_buf.size:
+            self._open_buf = np.zeros(2 * ids.size, dtype=np.int64)
+        self._open_buf[: ids.size] = ids
+        self._n_open = int(ids.size)
 
     # ---------------------------------------------------------------- streaming
     def add(self, t: float, hosts, algorithm, cls, ttc_v2v, thw_v2v, ttc_true, thw_true,
@@ -109,7 +128,7 @@ class WarningLog:
 
         Parameters
         ----------
-        hosts : (k,) int             host rows
+        hosts : (k,) int             host rows (>= 0)
         algorithm : str or (k,) str  algorithm name(s)
         cls : (k,) int or str        driver class codes (into ``classes``) or names
         ttc_v2v, thw_v2v : (k,) float, s   TTC and time headway from the host's tracked estimate
@@ -124,40 +143,55 @@ class WarningLog:
         k = hosts.size
         if k == 0:
             return np.zeros(0, dtype=np.int64)
-        if hosts.min() < 0:
-            raise ValueError(f"host rows must be >= 0, got {hosts.min()}")
-        self._max_host = max(self._max_host, int(hosts.max()))
-
-        def col(x, dtype=float):
-            return np.broadcast_to(np.asarray(x, dtype=dtype), (k,)).copy()
-
-        ids = np.arange(self._t.n, self._t.n + k)
-        ttc_true = col(ttc_true)
-        self._t.extend(np.full(k, float(t)))
-        self._host.extend(hosts)
-        if self.rule.include_warning_instant:
-            self._min.extend(ttc_true)
-            self._t_min.extend(np.where(np.isnan(ttc_true), np.nan, float(t)))
-        else:
-            self._min.extend(np.full(k, np.nan))
-            self._t_min.extend(np.full(k, np.nan))
-        self._outcome.extend(np.zeros(k, dtype=np.int8))
-        self._closed_at.extend(np.full(k, np.nan))
-        self._censored.extend(np.zeros(k, dtype=bool))
+        n0 = self._n
+        if n0 + k > self._host.size:
+            self._alloc(max(n0 + k, 2 * self._host.size))
+        if self._n_open + k > self._open_buf.size:
+            buf = np.zeros(max(self._n_open + k, 2 * self._open_buf.size), dtype=np.int64)
+            buf[: self._n_open] = self._open_buf[: self._n_open]
+            self._open_buf = buf
         c = np.asarray(cls)
         if c.dtype.kind in "iu":
-            c = np.asarray(self.classes, dtype=object)[np.broadcast_to(c, (k,))]
-        self._static.append({
-            "algorithm": col(algorithm, object),
-            "cls": col(c, object),
-            "ttc_v2v": col(ttc_v2v),
-            "thw_v2v": col(thw_v2v),
-            "ttc_true": ttc_true,
-            "thw_true": col(thw_true),
-            "host_id": col(host_ids if host_ids is not None else None, object),
-        })
-        self._open = np.concatenate([self._open, ids])
-        return ids
+            if c.shape != (k,):
+                c = np.broadcast_to(c, (k,))
+            codes = c.tolist()
+            if min(codes) < 0 or max(codes) >= len(self.classes):
+                raise ValueError(f"class codes must be in 0..{len(self.classes) - 1}")
+            c = c.copy()  # the caller may reuse its array
+        elif c.dtype != object and c.ndim:
+            c = c.copy()
+        vals = [_vec(x, k) for x in (ttc_v2v, thw_v2v, ttc_true, thw_true)]
+        if self._numba:
+            max_host = _k.warning_add_kernel(n0, float(t), self._instant, hosts, *vals, self._f,
+                                             self._host, self._open_buf, self._n_open)
+            if max_host < 0:
+                raise ValueError(f"host rows must be >= 0, got {hosts.min()}")
+        else:
+            if hosts.min() < 0:
+                raise ValueError(f"host rows must be >= 0, got {hosts.min()}")
+            max_host = int(hosts.max())
+            self._add_reference(n0, float(t), hosts, *vals)
+        self._max_host = max(self._max_host, int(max_host))
+        self._n = n0 + k
+        self._n_open += k
+        self._chunks.append((k, algorithm, c, host_ids))
+        return np.arange(n0, n0 + k)
+
+    def _add_reference(self, n0, t, hosts, ttc_v2v, thw_v2v, ttc_true, thw_true) -> None:
+        """numpy reference of the numeric part of :meth:`add`."""
+        k = hosts.size
+        sl = slice(n0, n0 + k)
+        f = self._f
+        f[_T, sl] = t
+        self._host[sl] = hosts
+        if self._instant:
+            f[_MIN, sl] = ttc_true
+            f[_TMIN, sl] = np.where(np.isnan(ttc_true), np.nan, t)
+        f[_TTC_V, sl] = ttc_v2v
+        f[_THW_V, sl] = thw_v2v
+        f[_TTC_T, sl] = ttc_true
+        f[_THW_T, sl] = thw_true
+        self._open_buf[self._n_open: self._n_open + k] = np.arange(n0, n0 + k)
 
     def update(self, t: float, ttc_true_all, collided_rows=()) -> None:
         """Advance the classification windows to time ``t`` (s).
@@ -167,8 +201,7 @@ class WarningLog:
         ttc_true_all : (n,) float, s   ground-truth TTC of every row now (NaN: undefined)
         collided_rows : (m,) int       rows that collided in this step
         """
-        o = self._open
-        if o.size == 0:
+        if self._n_open == 0:
             return
         if not self._numba:
             return self.update_reference(t, ttc_true_all, collided_rows)
@@ -179,30 +212,28 @@ class WarningLog:
         if not (isinstance(collided_rows, np.ndarray) and collided_rows.dtype == np.int64
                 and collided_rows.ndim == 1):
             collided_rows = np.asarray(collided_rows, dtype=np.int64).reshape(-1)
-        keep = _k.warning_update_kernel(
-            o, float(t), self._horizon, _EPS, self._thr, ttc_all, collided_rows, self._t.a,
-            self._host.a, self._min.a, self._t_min.a, self._outcome.a, self._closed_at.a,
-            self._censored.a)
-        if keep < o.size:
-            self._open = o[:keep]
+        self._n_open = _k.warning_update_kernel(
+            self._open_buf, self._n_open, float(t), self._horizon, _EPS, self._thr, ttc_all,
+            collided_rows, self._f, self._host, self._outcome, self._censored)
         return None
 
     def update_reference(self, t: float, ttc_true_all, collided_rows=()) -> None:
         """The numpy reference of :meth:`update` (same state changes)."""
-        if self._open.size == 0:
+        if self._n_open == 0:
             return
-        o = self._open
-        t0 = self._t.a[o]
-        hosts = self._host.a[o]
+        o = self._open.copy()
+        f = self._f
+        t0 = f[_T, o]
+        hosts = self._host[o]
         inside = t0 + self.rule.horizon >= t - _EPS
         later = t > t0 + _EPS
         vals = np.asarray(ttc_true_all, dtype=float)[hosts]
         use = inside & later & ~np.isnan(vals)
-        cur = self._min.a[o]
+        cur = f[_MIN, o]
         better = use & (np.isnan(cur) | (vals < cur))
         if better.any():
-            self._min.a[o[better]] = vals[better]
-            self._t_min.a[o[better]] = t
+            f[_MIN, o[better]] = vals[better]
+            f[_TMIN, o[better]] = t
         collided_rows = np.asarray(collided_rows, dtype=np.int64).reshape(-1)
         hit = inside & (t >= t0 - _EPS) & np.isin(hosts, collided_rows) if collided_rows.size \
             else np.zeros(o.size, dtype=bool)
@@ -214,18 +245,31 @@ class WarningLog:
 
     def close(self, t: float) -> None:
         """End of run at ``t``: classify the still-open warnings on what was seen (censored)."""
-        if self._open.size:
-            self._finish(self._open, np.zeros(self._open.size, dtype=bool), t, censored=True)
-            self._open = np.zeros(0, dtype=np.int64)
+        if self._n_open:
+            o = self._open.copy()
+            self._finish(o, np.zeros(o.size, dtype=bool), t, censored=True)
+            self._n_open = 0
 
     def _finish(self, ids, collided, t, censored) -> None:
-        m = self._min.a[ids]
+        m = self._f[_MIN, ids]
         with np.errstate(invalid="ignore"):
             conflict = m <= self.rule.ttc_threshold
         out = np.where(collided, 3, np.where(conflict, 1, 2)).astype(np.int8)
-        self._outcome.a[ids] = out
-        self._closed_at.a[ids] = t
-        self._censored.a[ids] = censored
+        self._outcome[ids] = out
+        self._f[_CLOSED, ids] = t
+        self._censored[ids] = censored
+
+    def _static(self) -> dict[str, np.ndarray]:
+        """(n,) object columns algorithm, cls (names), host_id from the chunks given to add."""
+        names = np.asarray(self.classes, dtype=object)
+        cols: dict[str, list[np.ndarray]] = {"algorithm": [], "cls": [], "host_id": []}
+        for k, algorithm, c, host_ids in self._chunks:
+            if c.dtype.kind in "iu":
+                c = names[c]
+            for key, x in (("algorithm", algorithm), ("cls", c), ("host_id", host_ids)):
+                cols[key].append(np.broadcast_to(np.asarray(x, dtype=object), (k,)))
+        return {key: np.concatenate(v) if v else np.zeros(0, dtype=object)
+                for key, v in cols.items()}
 
     # ---------------------------------------------------------------- output
     def frame(self) -> pd.DataFrame:
@@ -236,30 +280,26 @@ class WarningLog:
         (open/positive/false/collision), positive (bool), collided (bool), censored (bool),
         closed_at (s).
         """
-        n = self._t.n
-        if self._static:
-            st = {key: np.concatenate([s[key] for s in self._static]) for key in self._static[0]}
-        else:
-            st = {key: np.zeros(0, dtype=float) for key in
-                  ("algorithm", "cls", "ttc_v2v", "thw_v2v", "ttc_true", "thw_true", "host_id")}
-            st["algorithm"] = st["cls"] = st["host_id"] = np.zeros(0, dtype=object)
-        outcome = self._outcome.view
+        n = self._n
+        st = self._static()
+        f = self._f[:, :n]
+        outcome = self._outcome[:n]
         return pd.DataFrame({
             "id": np.arange(n, dtype=np.int64),
-            "time": self._t.view.copy(),
-            "host": self._host.view.copy(),
+            "time": f[_T].copy(),
+            "host": self._host[:n].copy(),
             "host_id": st["host_id"].astype(object),
             "algorithm": pd.Series(st["algorithm"], dtype="string"),
             "cls": pd.Series(st["cls"], dtype="string"),
-            "ttc_v2v": st["ttc_v2v"],
-            "thw_v2v": st["thw_v2v"],
-            "ttc_true": st["ttc_true"],
-            "thw_true": st["thw_true"],
-            "min_ttc_true": self._min.view.copy(),
-            "t_min_ttc": self._t_min.view.copy(),
+            "ttc_v2v": f[_TTC_V].copy(),
+            "thw_v2v": f[_THW_V].copy(),
+            "ttc_true": f[_TTC_T].copy(),
+            "thw_true": f[_THW_T].copy(),
+            "min_ttc_true": f[_MIN].copy(),
+            "t_min_ttc": f[_TMIN].copy(),
             "outcome": pd.Categorical.from_codes(outcome, categories=list(OUTCOMES)),
             "positive": outcome == 1,
             "collided": outcome == 3,
-            "censored": self._censored.view.copy(),
-            "closed_at": self._closed_at.view.copy(),
+            "censored": self._censored[:n].copy(),
+            "closed_at": f[_CLOSED].copy(),
         })

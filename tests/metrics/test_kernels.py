@@ -136,7 +136,7 @@ def test_warning_log_kernel_equals_reference_step_by_step():
                 log.add(t, [step % 20], "x", 1, 1.0, 1.0, ttc_all[step % 20], 1.0)
         assert logs[0].n_open == logs[1].n_open
         np.testing.assert_array_equal(logs[0]._open, logs[1]._open)
-        np.testing.assert_array_equal(logs[0]._min.view, logs[1]._min.view)
+        np.testing.assert_array_equal(logs[0]._f, logs[1]._f)
 
 
 def test_warning_log_kernel_checks_the_ttc_array_covers_the_hosts():
