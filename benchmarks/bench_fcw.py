@@ -101,13 +101,44 @@ def bench(n: int, rng: np.random.Generator, repeat: int) -> None:
             logs.append(log)
         ttc_all = ttc(gap, v, vl)
         none = np.zeros(0, np.int64)
-        us = [best_us(lambda lg=lg: lg.update(1.0, ttc_all, none), repeat) for lg in logs]
+        us = [best_us(lambda lg=lg, x=ttc_all, c=none: lg.update(1.0, x, c), repeat)
+              for lg in logs]
         row(f"warnings.update ({k_open} open)", *us)
         if k_open == max(1, n // 50):
             us_warn = us
     empty = WarningLog()
     us_empty = best_us(lambda: empty.update(1.0, gap, np.zeros(0, np.int64)), repeat)
     print(f"{'warnings.update (0 open)':<28}{us_empty:>20.2f}")
+
+    def adder(backend):
+        log = WarningLog(backend=backend)
+        rows = np.array([17])
+        c = cls[rows]
+        x = np.array([2.0])
+        return lambda: log.add(1.0, rows, "camp", c, x, x, x, x)
+
+    us_add = [best_us(adder(b), repeat) for b in ("numpy", "numba")]
+    row("warnings.add (1 warning)", us_add[0], us_add[1],
+        "(numpy: same storage, numpy writes)")
+
+    from cosim.fcw.alerts import host_alerts, host_alerts_reference
+
+    hosts = np.flatnonzero(rng.random(n) < 0.9)
+    ah = rng.random(hosts.size) < 0.05
+    valid = rng.random(hosts.size) < 0.95
+    us_ha = [best_us(lambda f=f: f(n, hosts, ah, valid, v, 2.78), repeat)
+             for f in (host_alerts_reference, host_alerts)]
+    row("host_alerts (engine glue)", *us_ha)
+
+    def masked_ref():
+        h, t_ = time_headway_reference(gap, v), ttc_reference(gap, v, vl)
+        h[~on] = np.nan
+        t_[~on] = np.nan
+
+    us_km = [best_us(masked_ref, repeat),
+             best_us(lambda: (time_headway(gap, v, where=on), ttc(gap, v, vl, where=on)),
+                     repeat)]
+    row("headway+ttc, masked by on", *us_km)
 
     def smooth(backend):
         s = Smoothness(n, 0.1, backend=backend)

@@ -6,6 +6,7 @@ alerts are new warnings (hold-off).
 """
 
 from cosim.fcw import algorithms, registry
+from cosim.fcw.alerts import host_alerts
 from cosim.fcw.episodes import AlertEpisodes
 from cosim.fcw.params import FcwParams, WarningRuleParams
 from cosim.fcw.registry import evaluator, get, names, register
@@ -16,6 +17,7 @@ __all__ = [
     "WarningRuleParams",
     "algorithms",
     "evaluator",
+    "host_alerts",
     "get",
     "names",
     "register",

@@ -424,3 +424,24 @@ def episodes_update_kernel(t, alert, in_episode, off_since, threshold):
             off_since[i] = np.nan
         in_episode[i] = ep
     return new
+
+
+# --------------------------------------------------------------------------------------------
+# engine glue: host alerts -> one flag per vehicle row
+
+
+@_jit
+def host_alerts_kernel(n, hosts, alert_h, valid, v, min_speed):
+    """(n,) bool: row hosts[q] alerts when alert_h[q] and valid[q] and v[hosts[q]] >= min_speed.
+
+    Returns an empty array if a host row is outside 0..min(n, v.size)-1 (caller raises)."""
+    lim = min(n, v.shape[0])
+    for q in range(hosts.shape[0]):
+        if hosts[q] < 0 or hosts[q] >= lim:
+            return np.zeros(0, np.bool_)
+    out = np.zeros(n, np.bool_)
+    for q in range(hosts.shape[0]):
+        h = hosts[q]
+        if alert_h[q] and valid[q] and v[h] >= min_speed:
+            out[h] = True
+    return out

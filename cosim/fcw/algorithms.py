@@ -27,6 +27,10 @@ Choices made here (FCW.md leaves them open):
   distances only, so it misses conflicts whose closest approach comes before both vehicles stop
   (a host much faster than a lead that brakes gently); R_w is clipped to 100 m.
 - Honda and Mazda (FCW.md section 4 extras) alert only while closing (v_F > v_L).
+
+These numpy functions are the readable reference. The registry evaluates the built-ins with the
+compiled row-by-row transcriptions in :mod:`cosim.fcw._kernels` (same operations in the same
+order; identical alerts, tested on generated states); ``backend="numpy"`` selects these.
 """
 
 from __future__ import annotations

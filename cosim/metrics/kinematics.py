@@ -18,29 +18,51 @@ from cosim.metrics import _kernels as _k
 _F64 = np.float64
 
 
-def time_headway(gap, v) -> np.ndarray:
+_EVERYWHERE = np.ones(0, dtype=bool)
+
+
+def _where(where, shape) -> np.ndarray | None:
+    if where is None:
+        return _EVERYWHERE
+    w = np.ascontiguousarray(where, dtype=bool)
+    return w if w.shape == shape else None
+
+
+def time_headway(gap, v, where=None) -> np.ndarray:
     """Time headway tau = s / v (compiled; see :func:`time_headway_reference`).
 
-    gap : (n,) float, m; v : (n,) float, m/s -> (n,) float, s (NaN where undefined).
+    gap : (n,) float, m; v : (n,) float, m/s; where : (n,) bool, optional (NaN where False)
+    -> (n,) float, s (NaN where undefined), a new array.
     """
     gap = np.ascontiguousarray(gap, dtype=_F64)
     v = np.ascontiguousarray(v, dtype=_F64)
     if gap.ndim == 1 and v.shape == gap.shape:
-        return _k.time_headway_kernel(gap, v)
-    return time_headway_reference(gap, v)
+        w = _where(where, gap.shape)
+        if w is not None:
+            return _k.time_headway_kernel(gap, v, w)
+    out = time_headway_reference(gap, v)
+    if where is not None:
+        out[~np.broadcast_to(np.asarray(where, bool), out.shape)] = np.nan
+    return out
 
 
-def ttc(gap, v, v_leader) -> np.ndarray:
+def ttc(gap, v, v_leader, where=None) -> np.ndarray:
     """Time-to-collision s / (v - v_leader) (compiled; see :func:`ttc_reference`).
 
-    gap : (n,) float, m; v, v_leader : (n,) float, m/s -> (n,) float, s (NaN where undefined).
+    gap : (n,) float, m; v, v_leader : (n,) float, m/s; where : (n,) bool, optional (NaN where
+    False) -> (n,) float, s (NaN where undefined), a new array.
     """
     gap = np.ascontiguousarray(gap, dtype=_F64)
     v = np.ascontiguousarray(v, dtype=_F64)
     v_leader = np.ascontiguousarray(v_leader, dtype=_F64)
     if gap.ndim == 1 and v.shape == gap.shape and v_leader.shape == gap.shape:
-        return _k.ttc_kernel(gap, v, v_leader)
-    return ttc_reference(gap, v, v_leader)
+        w = _where(where, gap.shape)
+        if w is not None:
+            return _k.ttc_kernel(gap, v, v_leader, w)
+    out = ttc_reference(gap, v, v_leader)
+    if where is not None:
+        out[~np.broadcast_to(np.asarray(where, bool), out.shape)] = np.nan
+    return out
 
 
 def time_headway_reference(gap, v) -> np.ndarray:

@@ -174,6 +174,10 @@ class WarningLog:
         self._max_host = max(self._max_host, int(max_host))
         self._n = n0 + k
         self._n_open += k
+        if not isinstance(algorithm, str):
+            algorithm = np.array(algorithm, dtype=object)
+        if host_ids is not None:
+            host_ids = np.array(host_ids, dtype=object)
         self._chunks.append((k, algorithm, c, host_ids))
         return np.arange(n0, n0 + k)
 

@@ -158,7 +158,7 @@ def test_backend_errors_and_user_kernel():
         r0: float = 10.0
 
     def rule(R, vF, aF, vL, aL, params):
-        return R <= params.r0
+        return params.r0 >= R
 
     calls = []
 
@@ -166,7 +166,7 @@ def test_backend_errors_and_user_kernel():
         def g(R, vF, aF, vL, aL):
             calls.append(1)
             R = np.asarray(R, float)
-            return np.isfinite(R) & (R <= params.r0)
+            return np.isfinite(R) & (params.r0 >= R)
         return g
 
     registry.register("test-kernel-rule", rule, P, kernel=kernel)
@@ -254,3 +254,17 @@ def test_episodes_kernel_accepts_levels_and_lists():
     assert ep.update(0.1, [1, 0, 0]).tolist() == [True, False, False]
     with pytest.raises(ValueError, match="backend"):
         AlertEpisodes(3, 0.5, backend="cuda")
+
+
+def test_host_alerts_equals_reference():
+    from cosim.fcw.alerts import host_alerts, host_alerts_reference
+
+    rng = np.random.default_rng(4)
+    for _ in range(50):
+        n = int(rng.integers(1, 300))
+        hosts = np.sort(rng.choice(n, int(rng.integers(0, n + 1)), replace=False))
+        k = hosts.size
+        args = (n, hosts, rng.random(k) < 0.5, rng.random(k) < 0.9, rng.uniform(0, 10, n), 2.78)
+        np.testing.assert_array_equal(host_alerts(*args), host_alerts_reference(*args))
+    with pytest.raises(IndexError):
+        host_alerts(3, np.array([3]), np.array([True]), np.array([True]), np.ones(3), 0.0)

@@ -25,6 +25,20 @@ def test_headway_and_ttc_kernels_equal_reference(rows):
     np.testing.assert_array_equal(ttc(gap, v, vl), ttc_reference(gap, v, vl))
 
 
+def test_headway_and_ttc_where_mask_equals_masking_afterwards():
+    rng = np.random.default_rng(2)
+    gap, v, vl = rng.uniform(-1, 50, 200), rng.uniform(-1, 30, 200), rng.uniform(0, 30, 200)
+    on = rng.random(200) < 0.8
+    exp_h, exp_t = time_headway_reference(gap, v), ttc_reference(gap, v, vl)
+    exp_h[~on] = np.nan
+    exp_t[~on] = np.nan
+    np.testing.assert_array_equal(time_headway(gap, v, where=on), exp_h)
+    np.testing.assert_array_equal(ttc(gap, v, vl, where=on), exp_t)
+    assert np.isfinite(exp_t).any()
+    np.testing.assert_array_equal(time_headway(20.0, np.array([10.0, 5.0]), where=[True, False]),
+                                  [2.0, np.nan])
+
+
 def test_headway_and_ttc_fall_back_for_scalars_and_broadcasting():
     assert time_headway(20.0, 10.0) == 2.0
     np.testing.assert_array_equal(ttc(np.array([20.0, 5.0]), 10.0, 5.0), [4.0, 1.0])
@@ -189,3 +203,25 @@ def test_smoothness_kernel_rejects_bad_codes():
         s.add(np.zeros(2), np.ones(2, bool), np.array([0, 5]))
     with pytest.raises(ValueError, match="backend"):
         Smoothness(2, 0.1, backend="x")
+
+
+@pytest.mark.parametrize("backend", ["numba", "numpy"])
+def test_warning_log_add_validates_and_copies_inputs(backend):
+    log = WarningLog(backend=backend)
+    with pytest.raises(ValueError, match="class codes"):
+        log.add(0.0, [1], "camp", np.array([3]), 1.0, 1.0, 1.0, 1.0)
+    assert len(log) == 0
+    hosts, cls, x = np.array([1, 2]), np.array([0, 2]), np.array([1.0, np.nan])
+    log.add(0.5, hosts, "camp", cls, x, x, x, x)
+    hosts[:] = 9
+    cls[:] = 1
+    x[:] = 7.0
+    df = log.frame()
+    assert df["host"].tolist() == [1, 2]
+    assert df["cls"].tolist() == ["aggressive", "conservative"]
+    assert df["ttc_true"].iloc[0] == 1.0 and np.isnan(df["ttc_true"].iloc[1])
+    assert df["t_min_ttc"].iloc[0] == 0.5 and np.isnan(df["t_min_ttc"].iloc[1])
+    for _ in range(100):  # growth past the initial capacity keeps the data
+        log.add(1.0, [3], "knipling", 1, 2.0, 2.0, 2.0, 2.0)
+    assert len(log.frame()) == 102 and log.n_open == 102
+    assert log.frame()["algorithm"].iloc[-1] == "knipling"
