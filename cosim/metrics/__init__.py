@@ -6,7 +6,7 @@ classification, collision attribution, and the study-shaped summary tables.
 
 from cosim.metrics.collisions import CAUSES, AttributionParams, attribute_collisions
 from cosim.metrics.histogram import CLASSES, ClassHistogram, HeadwayHistogram, TtcHistogram
-from cosim.metrics.kinematics import time_headway, ttc
+from cosim.metrics.kinematics import headway_and_ttc, time_headway, ttc
 from cosim.metrics.tables import (
     ecdf,
     render_table,
@@ -27,6 +27,7 @@ __all__ = [
     "WarningLog",
     "attribute_collisions",
     "ecdf",
+    "headway_and_ttc",
     "render_table",
     "summary_tables",
     "table_records",

@@ -52,6 +52,23 @@ def ttc_kernel(gap, v, v_leader, where):
     return out
 
 
+@_jit
+def headway_ttc_kernel(gap, v, v_leader, where):
+    """Both of the above in one pass: ((n,) time headway, (n,) TTC), float64, s."""
+    n = gap.shape[0]
+    thw = np.empty(n, np.float64)
+    ttc = np.empty(n, np.float64)
+    masked = where.shape[0] > 0
+    for i in range(n):
+        g = gap[i]
+        s = v[i]
+        ok = s > 0.0 and g >= 0.0 and math.isfinite(g) and (not masked or where[i])
+        thw[i] = g / s if ok else np.nan
+        closing = s - v_leader[i]
+        ttc[i] = g / closing if ok and closing > 0.0 else np.nan
+    return thw, ttc
+
+
 @numba.njit(cache=True)
 def _bin(x, lo, width, nbins):
     """Column of value x in a [under, bins..., over] row (x not NaN)."""

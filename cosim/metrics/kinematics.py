@@ -65,6 +65,21 @@ def ttc(gap, v, v_leader, where=None) -> np.ndarray:
     return out
 
 
+def headway_and_ttc(gap, v, v_leader, where=None) -> tuple[np.ndarray, np.ndarray]:
+    """``(time_headway(gap, v, where), ttc(gap, v, v_leader, where))`` in one compiled pass.
+
+    Same shapes, units and results as the two functions (new arrays).
+    """
+    gap = np.ascontiguousarray(gap, dtype=_F64)
+    v = np.ascontiguousarray(v, dtype=_F64)
+    v_leader = np.ascontiguousarray(v_leader, dtype=_F64)
+    if gap.ndim == 1 and v.shape == gap.shape and v_leader.shape == gap.shape:
+        w = _where(where, gap.shape)
+        if w is not None:
+            return _k.headway_ttc_kernel(gap, v, v_leader, w)
+    return time_headway(gap, v, where), ttc(gap, v, v_leader, where)
+
+
 def time_headway_reference(gap, v) -> np.ndarray:
     """Time headway tau = s / v.
 

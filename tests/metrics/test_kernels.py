@@ -10,7 +10,13 @@ from hypothesis import strategies as st
 
 from cosim.fcw.params import WarningRuleParams
 from cosim.metrics import ClassHistogram, HeadwayHistogram, TtcHistogram, WarningLog
-from cosim.metrics.kinematics import time_headway, time_headway_reference, ttc, ttc_reference
+from cosim.metrics.kinematics import (
+    headway_and_ttc,
+    time_headway,
+    time_headway_reference,
+    ttc,
+    ttc_reference,
+)
 from cosim.metrics.smoothness import Smoothness
 
 _val = st.one_of(st.floats(-10, 300, allow_nan=False),
@@ -23,6 +29,9 @@ def test_headway_and_ttc_kernels_equal_reference(rows):
     gap, v, vl = (np.array(c, dtype=float) for c in zip(*rows)) if rows else (np.zeros(0),) * 3
     np.testing.assert_array_equal(time_headway(gap, v), time_headway_reference(gap, v))
     np.testing.assert_array_equal(ttc(gap, v, vl), ttc_reference(gap, v, vl))
+    h, t = headway_and_ttc(gap, v, vl)
+    np.testing.assert_array_equal(h, time_headway_reference(gap, v))
+    np.testing.assert_array_equal(t, ttc_reference(gap, v, vl))
 
 
 def test_headway_and_ttc_where_mask_equals_masking_afterwards():
@@ -34,6 +43,11 @@ def test_headway_and_ttc_where_mask_equals_masking_afterwards():
     exp_t[~on] = np.nan
     np.testing.assert_array_equal(time_headway(gap, v, where=on), exp_h)
     np.testing.assert_array_equal(ttc(gap, v, vl, where=on), exp_t)
+    for w, eh, et in ((on, exp_h, exp_t),
+                      (None, time_headway_reference(gap, v), ttc_reference(gap, v, vl))):
+        h, t = headway_and_ttc(gap, v, vl, where=w)
+        np.testing.assert_array_equal(h, eh)
+        np.testing.assert_array_equal(t, et)
     assert np.isfinite(exp_t).any()
     np.testing.assert_array_equal(time_headway(20.0, np.array([10.0, 5.0]), where=[True, False]),
                                   [2.0, np.nan])
