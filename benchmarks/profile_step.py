@@ -4,6 +4,8 @@
 
 Wraps the engine's and the bridge's stage methods with timers (the wrappers cost ~0.3 us a
 call) and prints microseconds per step for each, next to the whole run's microseconds per step.
+The first call of each stage (numba's start-up and kernel cache loads, ~0.5 s a process) is
+reported apart.
 Plain SUMO's step is measured in the same invocation for the ratio.
 """
 
@@ -30,6 +32,7 @@ def main() -> None:
 
     eng = Engine(sc, progress=False)
     acc: dict[str, float] = defaultdict(float)
+    first: dict[str, float] = {}
 
     def wrap(obj, name: str, label: str) -> None:
         fn = getattr(obj, name)
@@ -39,7 +42,11 @@ def main() -> None:
             try:
                 return fn(*a, **kw)
             finally:
-                acc[label] += time.perf_counter() - t0
+                dt = time.perf_counter() - t0
+                if label in first:
+                    acc[label] += dt
+                else:  # the first call loads (or compiles) numba kernels: reported apart
+                    first[label] = dt
 
         setattr(obj, name, timed)
 
@@ -68,10 +75,14 @@ def main() -> None:
     t0 = time.perf_counter()
     eng.run()
     total = (time.perf_counter() - t0) / n_steps * 1e6
+    once = sum(first.values())
+    steady = total - once / n_steps * 1e6
     print(f"{args.mode}: {total:.0f} us/step = {total / plain:.2f}x plain SUMO "
-          f"({plain:.0f} us/step)")
+          f"({plain:.0f} us/step); first calls {once:.2f} s (numba start-up, cache loads); "
+          f"without them {steady:.0f} us/step = {steady / plain:.2f}x")
     for label, s in sorted(acc.items(), key=lambda kv: -kv[1]):
-        print(f"  {label:36s} {s / n_steps * 1e6:7.1f} us/step")
+        print(f"  {label:36s} {s / n_steps * 1e6:7.1f} us/step   first call "
+              f"{first[label] * 1e3:7.1f} ms")
 
 
 if __name__ == "__main__":

@@ -25,6 +25,9 @@ import simpy
 
 from cosim import __version__
 from cosim.driver.population import CLASSES, Population, sample_population
+from cosim.dynamics import yaw_rate
+from cosim.fcw import host_alerts, rear_range
+from cosim.metrics import headway_and_ttc
 from cosim.scenario import Scenario, dump_scenario, validate_network
 from cosim.sumo_bridge import Aftermath, DriverType, SumoBridge, sumo_version
 
@@ -139,6 +142,7 @@ class Engine:
         from cosim.metrics.smoothness import Smoothness
 
         self.smooth = Smoothness(n, sc.step_length) if self.needs_state_every_step else None
+        self._cls64 = np.asarray(self.pop.cls, np.int64)  # class codes as the kernels take them
         self.warnings = metrics.WarningLog(sc.fcw.warning_rule)
         self.thw_hist = metrics.HeadwayHistogram()
         self.ttc_hist = metrics.TtcHistogram()
@@ -382,33 +386,24 @@ class Engine:
 
     def _observe(self, k: int) -> None:
         """Radio truth, FCW, warnings and the streaming statistics of this step."""
-        from cosim.metrics import time_headway, ttc
-
         st = self.bridge.state
         v, a = self._own_motion()
         on = st.active & ~st.wrecked
         if self.smooth is not None:
-            self.smooth.add(a, on, self.pop.cls)
+            self.smooth.add(a, on, self._cls64)
         self._acc_ring[k % self._acc_lag] = a
         sample = k % self._thw_every == 0
         if not (sample or self.fcw_on or self.warnings.n_open):
             return  # nothing below needs this step
-        thw = time_headway(st.gap, v)
-        ttc_true = ttc(st.gap, v, st.leader_speed)
-        thw[~on] = np.nan
-        ttc_true[~on] = np.nan
+        thw, ttc_true = headway_and_ttc(st.gap, v, st.leader_speed, where=on)
         if sample:
             # headway history for attribution ("2 s before the crash"), at the sampling rate
             self._thw_ring[(k // self._thw_every) % self._thw_lag] = thw
-            m = on & np.isfinite(thw)
-            self.thw_hist.add(thw[m], self.pop.cls[m])
-            m = on & np.isfinite(ttc_true)
-            self.ttc_hist.add(ttc_true[m], self.pop.cls[m])
+            self.thw_hist.add(thw, self._cls64)  # NaN (no leader, off the road) is skipped
+            self.ttc_hist.add(ttc_true, self._cls64)
         self.warnings.update(self.t, ttc_true, self._collided_now)
         if not self.radio_on:
             return
-        from cosim.dynamics import yaw_rate
-
         self.radio.set_truth(self.t, st.x, st.y, v, a, st.heading, yaw_rate(v, st.curvature),
                              on)
         if k % self._fcw_every:
@@ -426,18 +421,14 @@ class Engine:
         est = self.radio.estimate(hosts, targets, self.t)
         # range: host front bumper to the target's estimated rear bumper (straight line; on
         # the 318 m ring the chord is within 0.1 % of the arc at 100 m)
-        rx = est.x - est.length * np.cos(est.heading)
-        ry = est.y - est.length * np.sin(est.heading)
-        rng_ = np.hypot(rx - st.x[hosts], ry - st.y[hosts])
-        with np.errstate(invalid="ignore"):
-            alert_h = self.fcw_eval(rng_, v[hosts], a[hosts], est.speed, est.accel)
-        alert_h &= est.valid & (v[hosts] >= self.sc.fcw.min_speed)
-        alert = np.zeros(self.pop.n, bool)
-        alert[hosts] = alert_h
+        rng_ = rear_range(est.x, est.y, est.length, est.heading, st.x, st.y, hosts)
+        vh = v[hosts]
+        alert_h = self.fcw_eval(rng_, vh, a[hosts], est.speed, est.accel)
+        alert = host_alerts(self.pop.n, hosts, alert_h, est.valid, v, self.sc.fcw.min_speed)
         new = self.episodes.update(self.t, alert)
-        if self.sc.mode == "dil" and alert.any():
+        if self.sc.mode == "dil":
             # every alert (not only a new warning episode) calls the driver's emergency state
-            self.driver.alert(np.flatnonzero(alert), self.t)
+            self.driver.alert(alert, self.t)
         if k % (10 * self._fcw_every) == 0:  # tracking error sampled once a second
             self.radio.record_tracking_error(self.t, hosts, targets, st.x[targets],
                                              st.y[targets], v[targets], est=est)
@@ -445,8 +436,7 @@ class Engine:
         if rows.size == 0:
             return
         pos = np.searchsorted(hosts, rows)
-        ttc_v = ttc(rng_[pos], v[rows], est.speed[pos])
-        thw_v = time_headway(rng_[pos], v[rows])
+        thw_v, ttc_v = headway_and_ttc(rng_[pos], v[rows], est.speed[pos])
         self.warnings.add(self.t, rows, self.sc.fcw.algorithm, self.pop.cls[rows], ttc_v, thw_v,
                           ttc_true[rows], thw[rows])
 

@@ -6,7 +6,7 @@ alerts are new warnings (hold-off).
 """
 
 from cosim.fcw import algorithms, registry
-from cosim.fcw.alerts import host_alerts
+from cosim.fcw.alerts import host_alerts, rear_range
 from cosim.fcw.episodes import AlertEpisodes
 from cosim.fcw.params import FcwParams, WarningRuleParams
 from cosim.fcw.registry import evaluator, get, names, register
@@ -18,6 +18,7 @@ __all__ = [
     "algorithms",
     "evaluator",
     "host_alerts",
+    "rear_range",
     "get",
     "names",
     "register",

@@ -445,3 +445,16 @@ def host_alerts_kernel(n, hosts, alert_h, valid, v, min_speed):
         if alert_h[q] and valid[q] and v[h] >= min_speed:
             out[h] = True
     return out
+
+
+@numba.njit(cache=True)
+def rear_range_kernel(ex, ey, length, heading, x, y, hosts):
+    """Straight-line range (m) from each host's front bumper to its target's estimated rear."""
+    k = hosts.size
+    out = np.empty(k)
+    for q in range(k):
+        h = hosts[q]
+        rx = ex[q] - length[q] * math.cos(heading[q])
+        ry = ey[q] - length[q] * math.sin(heading[q])
+        out[q] = math.hypot(rx - x[h], ry - y[h])
+    return out

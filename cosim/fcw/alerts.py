@@ -43,3 +43,23 @@ def host_alerts_reference(n: int, hosts, alert_h, valid, v, min_speed: float) ->
     out = np.zeros(n, bool)
     out[hosts] = a
     return out
+
+
+def rear_range(ex, ey, length, heading, x, y, hosts) -> np.ndarray:
+    """(k,) m: straight-line range from host ``hosts[q]``'s front bumper (``x``, ``y`` (n,)) to
+    the rear bumper of its target as estimated, ``length`` behind the estimated front bumper
+    (``ex``, ``ey``) along the estimated ``heading`` (rad), all (k,). NaN where the estimate is.
+    """
+    f = np.float64
+    return _k.rear_range_kernel(
+        np.ascontiguousarray(ex, f), np.ascontiguousarray(ey, f),
+        np.ascontiguousarray(length, f), np.ascontiguousarray(heading, f),
+        np.ascontiguousarray(x, f), np.ascontiguousarray(y, f),
+        np.ascontiguousarray(hosts, np.int64))
+
+
+def rear_range_reference(ex, ey, length, heading, x, y, hosts) -> np.ndarray:
+    """numpy reference of :func:`rear_range` (what ``cosim.engine`` did in numpy)."""
+    rx = ex - length * np.cos(heading)
+    ry = ey - length * np.sin(heading)
+    return np.hypot(rx - x[hosts], ry - y[hosts])

@@ -268,3 +268,24 @@ def test_host_alerts_equals_reference():
         np.testing.assert_array_equal(host_alerts(*args), host_alerts_reference(*args))
     with pytest.raises(IndexError):
         host_alerts(3, np.array([3]), np.array([True]), np.array([True]), np.ones(3), 0.0)
+
+
+def test_rear_range_equals_reference():
+    from cosim.fcw.alerts import rear_range, rear_range_reference
+
+    rng = np.random.default_rng(11)
+    n, k = 60, 25
+    x, y = rng.uniform(-300, 300, n), rng.uniform(-300, 300, n)
+    hosts = np.sort(rng.choice(n, k, replace=False))
+    ex, ey = rng.uniform(-300, 300, k), rng.uniform(-300, 300, k)
+    length = rng.uniform(3.0, 12.0, k)
+    heading = rng.uniform(-np.pi, np.pi, k)
+    ex[:3] = np.nan  # invalid estimates stay NaN
+    got = rear_range(ex, ey, length, heading, x, y, hosts)
+    want = rear_range_reference(ex, ey, length, heading, x, y, hosts)
+    np.testing.assert_allclose(got, want, rtol=1e-12)
+    assert np.isnan(got[:3]).all()
+    # a target straight ahead: range = distance between the bumpers
+    r = rear_range(np.array([20.0]), np.array([0.0]), np.array([5.0]), np.array([0.0]),
+                   np.array([0.0]), np.array([0.0]), np.array([0]))
+    assert r[0] == pytest.approx(15.0)
