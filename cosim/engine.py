@@ -446,16 +446,13 @@ class Engine:
         dyn = self.dyn
         pedal = self.driver.step(self.t, dyn.speed, dyn.accel, st.gap, st.leader_speed,
                                  st.leader >= 0)
-        self.last_distracted[self.driver.distracted] = self.t
+        np.copyto(self.last_distracted, self.t, where=self.driver.distracted)
         self._dyn_step(dyn, pedal, self.sc.step_length, self.sc.vehicle, out=dyn)
-        self._apply_scripts()
-        # wrecks and drivers off the road stand still; a vehicle waiting for SUMO's insertion
-        # keeps the speed it is inserted with
-        held = st.wrecked | ~(st.active | st.pending)
-        if held.any():
-            dyn.speed[held] = 0.0
-            dyn.accel[held] = 0.0
-        self.bridge.push(dyn.speed)
+        if self.scripts:
+            self._apply_scripts()
+        # wrecks and drivers off the road stand still (push zeroes their speed and acceleration);
+        # a vehicle waiting for SUMO's insertion keeps the speed it is inserted with
+        self.bridge.push(dyn.speed, dyn.accel)
 
     def _reset_rows(self, rows: np.ndarray, speed: np.ndarray | None = None) -> None:
         """Fresh driver, vehicle, radio and FCW state for drivers re-inserted after a crash."""

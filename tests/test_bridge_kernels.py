@@ -21,7 +21,7 @@ def test_pose_kernel_equals_lane_table_pose(ring_net):
     veh_len = np.empty(m)
     veh_len[rows] = length
     k.pose_into(rows, lanes.astype(np.int64), pos, veh_len, table.key, table.px, table.py,
-                table.seg_heading, table.seg_curvature, table.shape_scale, *out)
+                table.seg_cos, table.seg_sin, table.seg_heading, table.seg_curvature, table.shape_scale, *out)
     ref = table.pose(lanes, pos, length)
     for got, want in zip(out, ref):
         np.testing.assert_allclose(got[rows], want, rtol=1e-12, atol=1e-9)
@@ -56,3 +56,28 @@ def test_pull_update_leaders_gaps_and_lane_changes():
     np.testing.assert_allclose(st["leader_speed"][[0, 1, 4, 3]], [2.0, 3.0, 4.0, 5.0])
     np.testing.assert_allclose(st["accel"][[0, 1, 4, 3, 5]], np.array([1.0, 2, 3, 4, 5]) / 0.5)
     assert st["leader"][2] == -9  # rows not on the network are left alone
+
+
+def test_push_select_sends_changes_and_holds_rows_off_the_road():
+    n = 5
+    speed = np.array([10.0, 11.0, 12.0, 13.0, 14.0])
+    accel = np.ones(n)
+    active = np.array([True, True, True, False, False])
+    pending = np.array([False, False, False, True, False])
+    wrecked = np.array([False, True, False, False, False])
+    sent = np.array([10.0, 5.0, 1.0, np.nan, np.nan])
+    fresh = np.array([False, False, True, False, False])
+    st_speed = np.full(n, -1.0)
+    act, val = k.push_select(speed, accel, True, active, pending, wrecked, sent, fresh, st_speed)
+    # row 0 unchanged (not sent), the wreck is sent 0, row 2 is new; 3 waits, 4 is off the road
+    np.testing.assert_array_equal(act, [1, 2])
+    np.testing.assert_array_equal(val, [0.0, 12.0])
+    np.testing.assert_array_equal(speed, [10.0, 0.0, 12.0, 13.0, 0.0])
+    np.testing.assert_array_equal(accel, [1.0, 0.0, 1.0, 1.0, 0.0])
+    np.testing.assert_array_equal(st_speed, [10.0, 0.0, 12.0, -1.0, -1.0])
+    assert not fresh.any() and sent[1] == 0.0 and sent[2] == 12.0
+    # without hold the caller's arrays are left alone
+    speed2, acc2 = np.array([3.0, 4.0]), np.zeros(0)
+    k.push_select(speed2, acc2, False, np.ones(2, bool), np.zeros(2, bool), np.array([False, True]),
+                  np.zeros(2), np.zeros(2, bool), np.zeros(2))
+    np.testing.assert_array_equal(speed2, [3.0, 4.0])

@@ -20,27 +20,26 @@ _BIG = 1.0e7  # m, as cosim.sumo_bridge.geometry._BIG (lane key offset)
 
 
 @njit(cache=True)
-def _point(lane, pos, key, px, py, seg_heading, shape_scale):
+def _point(lane, pos, key, px, py, seg_cos, seg_sin, shape_scale):
     k = lane * _BIG + max(pos, 0.0) * shape_scale[lane]
     j = np.searchsorted(key, k, side="right") - 1
     d = k - key[j]
-    h = seg_heading[j]
-    return px[j] + d * math.cos(h), py[j] + d * math.sin(h), j
+    return px[j] + d * seg_cos[j], py[j] + d * seg_sin[j], j
 
 
 @njit(cache=True)
-def pose_into(rows, lanes, pos, length, key, px, py, seg_heading, seg_curvature, shape_scale,
-              x, y, heading, curvature):
+def pose_into(rows, lanes, pos, length, key, px, py, seg_cos, seg_sin, seg_heading,
+              seg_curvature, shape_scale, x, y, heading, curvature):
     """Front-bumper x, y (m), body heading (rad) and lane curvature (1/m) of vehicles on
     ``lanes`` at lane positions ``pos``, written to row ``rows[i]`` of the (n,) outputs.
     Same rule as :meth:`LaneTable.pose` (chord from the rear point ``length`` behind)."""
     for i in range(rows.size):
         r = rows[i]
-        xf, yf, j = _point(lanes[i], pos[i], key, px, py, seg_heading, shape_scale)
+        xf, yf, j = _point(lanes[i], pos[i], key, px, py, seg_cos, seg_sin, shape_scale)
         ln = length[r]
         h = seg_heading[j]
         if ln > 0.0:
-            xb, yb, _ = _point(lanes[i], pos[i] - ln, key, px, py, seg_heading, shape_scale)
+            xb, yb, _ = _point(lanes[i], pos[i] - ln, key, px, py, seg_cos, seg_sin, shape_scale)
             dx = xf - xb
             dy = yf - yb
             if math.hypot(dx, dy) >= 0.5:
@@ -122,17 +121,22 @@ def pose_reference(table, lanes: np.ndarray, pos: np.ndarray, length: np.ndarray
 
 
 @njit(cache=True)
-def push_select(speed, active, wrecked, sent, fresh, st_speed):
+def push_select(speed, accel, hold, active, pending, wrecked, sent, fresh, st_speed):
     """The rows whose commanded speed must be (re)sent, and the speeds (m/s) to send.
 
     Wrecks get 0; a row is sent when its speed differs from the last one sent or its vehicle
-    is new. Updates ``sent``, ``fresh`` and the active rows of ``st_speed`` in place.
+    is new. With ``hold``, wrecks and rows off the road (neither active nor pending) first get
+    speed and acceleration 0 in ``speed`` and ``accel`` (in place); a vehicle waiting for its
+    insertion keeps its speed. Updates ``sent``, ``fresh`` and the active rows of ``st_speed``.
     """
     n = speed.size
     act = np.empty(n, np.int64)
     val = np.empty(n)
     c = 0
     for r in range(n):
+        if hold and (wrecked[r] or not (active[r] or pending[r])):
+            speed[r] = 0.0
+            accel[r] = 0.0
         if not active[r]:
             continue
         v = 0.0 if wrecked[r] else speed[r]

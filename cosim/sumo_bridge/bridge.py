@@ -397,21 +397,26 @@ class SumoBridge:
                        self._prev_speed, st.leader, st.gap, st.leader_speed)
         if self.need_pose:  # x, y, heading, curvature: only the radio uses them
             L = self.lanes
-            _k.pose_into(rows, st.lane[rows], pos, self._length, L.key, L.px, L.py,
-                         L.seg_heading, L.seg_curvature, L.shape_scale, st.x, st.y,
+            _k.pose_into(rows, st.lane[rows], pos, self._length, L.key, L.px, L.py, L.seg_cos,
+                         L.seg_sin, L.seg_heading, L.seg_curvature, L.shape_scale, st.x, st.y,
                          st.heading, st.curvature)
         return st
 
-    def push(self, speed: np.ndarray) -> None:
-        """Command the speed (m/s) of every active, overridden vehicle for the next step."""
+    def push(self, speed: np.ndarray, accel: np.ndarray | None = None) -> None:
+        """Command the speed (m/s) of every active, overridden vehicle for the next step.
+
+        With ``accel`` (the engine's own (n,) speed and acceleration arrays), wrecks and
+        drivers off the road are first set to speed and acceleration 0 in both, in place.
+        """
         st = self.state
-        set_speed = self._set_speed
-        ids = self.ids
+        speed = np.asarray(speed, np.float64)
+        hold = accel is not None
+        acc = accel if hold else self._no_speed
         # SUMO keeps a commanded speed until the next command: send only what changed
-        act, val = _k.push_select(np.asarray(speed, np.float64), st.active, st.wrecked,
+        act, val = _k.push_select(speed, acc, hold, st.active, st.pending, st.wrecked,
                                   self._sent, self._fresh, st.speed)
-        for r, v in zip(act.tolist(), val.tolist()):
-            set_speed(ids[r], v)
+        ids = self.ids
+        list(map(self._set_speed, map(ids.__getitem__, act.tolist()), val.tolist()))
 
     def command(self, row: int, speed: float) -> None:
         """Command one vehicle's speed (a scripted vehicle in cfm mode)."""

@@ -34,6 +34,8 @@ class LaneTable:
     seg_curvature: np.ndarray  # (P,) 1/m, curvature of that segment (left turn > 0)
     seg_length: np.ndarray  # (P,) m
     shape_scale: np.ndarray  # (L,) shape length / lane length
+    seg_cos: np.ndarray  # (P,) cos(seg_heading), precomputed for the pose kernel
+    seg_sin: np.ndarray  # (P,) sin(seg_heading)
 
     def index(self) -> dict[str, int]:
         return {lane_id: i for i, lane_id in enumerate(self.ids)}
@@ -43,8 +45,7 @@ class LaneTable:
         k = lane * _BIG + np.clip(pos, 0.0, None) * self.shape_scale[lane]
         j = np.searchsorted(self.key, k, side="right") - 1
         d = k - self.key[j]
-        h = self.seg_heading[j]
-        return self.px[j] + d * np.cos(h), self.py[j] + d * np.sin(h), j
+        return self.px[j] + d * self.seg_cos[j], self.py[j] + d * self.seg_sin[j], j
 
     def pose(self, lane: np.ndarray, pos: np.ndarray, length: np.ndarray | float = 0.0
              ) -> tuple[np.ndarray, ...]:
@@ -118,6 +119,8 @@ def read_lanes(net_file: str | Path) -> LaneTable:
         px=np.concatenate(pxs),
         py=np.concatenate(pys),
         seg_heading=np.concatenate(hs),
+        seg_cos=np.cos(np.concatenate(hs)),
+        seg_sin=np.sin(np.concatenate(hs)),
         seg_curvature=np.concatenate(ks),
         seg_length=np.concatenate(lens),
         shape_scale=np.asarray(scale),
