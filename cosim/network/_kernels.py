@@ -430,3 +430,222 @@ def tracking_errors(ex, ey, es, age, valid, tx, ty, ts, period, err_count, err_f
         err_f[1, b] += s[1, b]
         err_f[3, b] += s[2, b]
         err_f[4, b] += s[3, b]
+
+
+# ---------------------------------------------------------------------- lazy receptions
+# (RadioParams.reception = "lazy"; see cosim.network.radio for the model)
+
+_GAMMA = np.uint64(0x9E3779B97F4A7C15)
+_MIX1 = np.uint64(0xBF58476D1CE4E5B9)
+_MIX2 = np.uint64(0x94D049BB133111EB)
+_U53 = 1.0 / 9007199254740992.0  # 2^-53
+
+
+@numba.njit(cache=True)
+def link_uniform(seed, g, sender, host, n):
+    """U[0, 1) of the packet of slot ``g`` from ``sender`` to ``host`` (rows of an n-row fleet).
+
+    SplitMix64 (Steele, Lea and Flood 2014) evaluated at the counter ``key = (g n + sender) n +
+    host``: the key-th output of the SplitMix64 stream seeded with ``seed`` (uint64), i.e. the
+    finaliser of ``seed + (key + 1) * 0x9E3779B97F4A7C15``; its upper 53 bits / 2^53. Distinct
+    (slot, sender, host) have distinct keys (up to g ~ 2^64 / n^2), so every packet-receiver
+    pair has its own draw, whatever the order in which they are asked for.
+    """
+    nu = np.uint64(n)
+    key = (np.uint64(g) * nu + np.uint64(sender)) * nu + np.uint64(host)
+    z = seed + (key + np.uint64(1)) * _GAMMA
+    z = (z ^ (z >> np.uint64(30))) * _MIX1
+    z = (z ^ (z >> np.uint64(27))) * _MIX2
+    z = z ^ (z >> np.uint64(31))
+    return np.float64(z >> np.uint64(11)) * _U53
+
+
+@numba.njit(cache=True)
+def lazy_truth(x, y, v, a, h, w, on, truth, active):
+    """:func:`set_truth` without the neighbour list: store the truth, activity and finiteness
+    (inactive or non-finite rows: inactive, truth 0)."""
+    n = truth.shape[1]
+    for i in range(n):
+        total = x[i] + y[i]
+        total += v[i]
+        total += a[i]
+        total += h[i]
+        total += w[i]
+        act = on[i] and math.isfinite(total)
+        if act:
+            truth[0, i] = x[i]
+            truth[1, i] = y[i]
+            truth[2, i] = v[i]
+            truth[3, i] = a[i]
+            truth[4, i] = h[i]
+            truth[5, i] = w[i]
+        else:
+            for f in range(6):
+                truth[f, i] = 0.0
+        active[i] = act
+
+
+@numba.njit(cache=True)
+def lazy_batch(j, g, sb, sub_mode, active, sub_index, truth, t_truth, buf, buf_tref, buf_slot,
+               counts, ring, ring_on, ring_j):
+    """Batch ``j`` (slot ``g``, sub-batch ``sb``) without deciding any reception: the senders'
+    ring-buffer row (as :func:`batch`, phase 0) and row ``j mod R`` of the batch ring (every
+    row's range-test position ``ring[0:2]`` and activity ``ring_on``; ``ring_j`` = j). Returns
+    the number of senders."""
+    row = g % buf_slot.shape[0]
+    rr = j % ring_j.shape[0]
+    nsnd = 0
+    for i in range(active.shape[0]):
+        act = active[i]
+        snd = act and (not sub_mode or sub_index[i] == sb)
+        if snd:
+            nsnd += 1
+        if snd or not sub_mode:
+            for f in range(6):
+                buf[f, row, i] = truth[f, i]
+            buf_tref[row, i] = t_truth
+            buf_slot[row, i] = g if snd else -1
+        ring[0, rr, i] = truth[0, i]
+        ring[1, rr, i] = truth[1, i]
+        ring_on[rr, i] = act
+    ring_j[rr] = j
+    counts[0] += nsnd
+    return nsnd
+
+
+@numba.njit(cache=True)
+def lazy_links(pa, pb, truth, sub_index, sb, sub_mode, g, seed, per, nakagami, fading2, counts,
+               dist_hist, inv_bin, n_dist):
+    """Sampled batch: decide (with the same per-packet uniforms the pairs will see) every
+    directed link of the in-range pairs (pa, pb) whose sender sends in sub-batch ``sb`` and
+    count them: totals ``counts[1:3]`` and the distance histogram. No pair state changes."""
+    n = truth.shape[1]
+    att = 0
+    dlv = 0
+    p_ok = 1.0 - per
+    for q in range(pa.shape[0]):
+        a = pa[q]
+        b = pb[q]
+        dx = truth[0, a] - truth[0, b]
+        dy = truth[1, a] - truth[1, b]
+        d2 = dx * dx + dy * dy
+        if nakagami:
+            u = d2 / fading2
+            p_ok = (1.0 - per) * (math.exp(-3.0 * u) * (1.0 + 3.0 * u + 4.5 * u * u))
+        db = np.int64(math.sqrt(d2) * inv_bin)
+        if db > n_dist - 1:
+            db = n_dist - 1
+        for k in range(2):
+            s = a if k == 0 else b
+            h = b if k == 0 else a
+            if sub_mode and sub_index[s] != sb:
+                continue
+            ok = link_uniform(seed, g, s, h, n) < p_ok
+            att += 1
+            dlv += ok
+            dist_hist[2 * db + (1 if ok else 0)] += 1
+    counts[1] += att
+    counts[2] += dlv
+
+
+@numba.njit(cache=True)
+def lazy_resolve(hosts, targets, jlast, sub, sub_index, ring, ring_on, ring_j, seed, comm2, per,
+                 nakagami, fading2, pairs, gap_hist, n_gap):
+    """Decide every still undecided chance of the (host, target) pairs up to batch ``jlast``.
+
+    ``pairs`` (3, n, n) int32: [0] last slot received (last_rx), [1] last slot decided
+    (resolved through), [2] slot of the last reception if the pair has been decided without a
+    hole since (else -1; the base of the inter-reception gaps). For each pair, in slot order,
+    the slots g after max(resolved, g_last - K) (K = slots in the batch ring), g_last = the
+    sender's last slot whose batch j = g sub + sub_index has run: a chance when ring row j
+    holds batch j, both rows were active and within range there; delivered when
+    :func:`link_uniform` < (1 - per) [P_nak(d)]. A hole (undecided slots older than the ring)
+    sets [2] to -1. Targets < 0 and host == target are skipped. Returns -1, or the first
+    position of a row index out of range.
+    """
+    n = pairs.shape[1]
+    R = ring_j.shape[0]
+    K = R // sub
+    rx = pairs[0]
+    res = pairs[1]
+    gf = pairs[2]
+    p_ok = 1.0 - per
+    for i in range(hosts.shape[0]):
+        h = hosts[i]
+        s = targets[i]
+        if h < 0 or h >= n or s >= n:
+            return i
+        if s < 0 or s == h:
+            continue
+        si = sub_index[s]
+        gl = (jlast - si) // sub
+        r0 = np.int64(res[h, s])
+        if r0 >= gl:
+            continue
+        start = r0 + 1
+        g_lo = gl - K + 1
+        base = np.int64(gf[h, s])
+        if start < g_lo:
+            start = g_lo
+            base = -1
+        last = np.int64(rx[h, s])
+        a = min(h, s)
+        b = max(h, s)
+        for g in range(start, gl + 1):
+            jj = g * sub + si
+            rr = jj % R
+            if ring_j[rr] != jj or not (ring_on[rr, s] and ring_on[rr, h]):
+                continue
+            dx = ring[0, rr, a] - ring[0, rr, b]
+            dy = ring[1, rr, a] - ring[1, rr, b]
+            d2 = dx * dx + dy * dy
+            if d2 > comm2:
+                continue
+            if nakagami:
+                u = d2 / fading2
+                p_ok = (1.0 - per) * (math.exp(-3.0 * u) * (1.0 + 3.0 * u + 4.5 * u * u))
+            if link_uniform(seed, g, s, h, n) < p_ok:
+                if base >= 0:
+                    gap = g - base
+                    if gap > n_gap + 1:
+                        gap = n_gap + 1
+                    gap_hist[gap] += 1
+                base = g
+                last = g
+        rx[h, s] = last
+        res[h, s] = gl
+        gf[h, s] = base
+    return -1
+
+
+@numba.njit(cache=True)
+def estimate_lazy(hosts, targets, t, jlast, sub, sub_index, ring, ring_on, ring_j, seed, comm2,
+                  per, nakagami, fading2, pairs, gap_hist, n_gap, phase, buf, buf_tref,
+                  buf_slot, length, period, t0, timeout, constant_speed, max_curvature, out,
+                  valid):
+    """:func:`lazy_resolve` of the pairs, then :func:`estimate` from ``pairs[0]`` (one call)."""
+    bad = lazy_resolve(hosts, targets, jlast, sub, sub_index, ring, ring_on, ring_j, seed, comm2,
+                       per, nakagami, fading2, pairs, gap_hist, n_gap)
+    if bad >= 0:
+        return bad
+    return estimate(hosts, targets, t, pairs[0], phase, buf, buf_tref, buf_slot, length, period,
+                    t0, timeout, constant_speed, max_curvature, out, valid)
+
+
+@numba.njit(cache=True)
+def reset_lazy(rows, jlast, sub, sub_index, pairs, buf_slot):
+    """Forget the rows' pairs in both directions and mark them decided through batch
+    ``jlast`` (nothing before the reset counts); the rows' sent messages are dropped."""
+    n = pairs.shape[1]
+    for q in range(rows.shape[0]):
+        r = rows[q]
+        for k in range(buf_slot.shape[0]):
+            buf_slot[k, r] = -1
+        for o in range(n):
+            # r as host (sender o) and r as sender (host o)
+            pairs[0, r, o] = -1
+            pairs[1, r, o] = (jlast - sub_index[o]) // sub
+            pairs[2, r, o] = -1
+            pairs[0, o, r] = -1
+            pairs[1, o, r] = (jlast - sub_index[r]) // sub
+            pairs[2, o, r] = -1

@@ -51,6 +51,13 @@ class RadioParams:
     sampled every this many batches (1 = every batch; ours: 10 keeps their cost small and still
     gives millions of samples per run; the totals of sent, attempted and delivered packets are
     always exact)"""
+    reception: Literal["lazy", "eager"] = "lazy"
+    """how receptions are decided (same law, see :mod:`cosim.network.radio`): "lazy" (default)
+    decides the loss of a packet on a link only when someone asks what the host knows of the
+    sender (``estimate``, ``record_tracking_error``, ``local_map``, ``last_bsm``) or when a
+    sampled metrics batch counts it, from a counter-based random number keyed by (slot, sender,
+    host); "eager" decides every packet on every in-range link at its batch (one loss byte per
+    link, the stream of rounds 1-5). Ours: lazy costs per queried pair, not per link"""
     gap_hist_max: float = 3.0
     """s: the inter-reception gap histogram has one bin per period up to this; longer gaps
     (mostly a vehicle leaving and re-entering range) are counted as overflow"""
@@ -86,6 +93,12 @@ class RadioParams:
             "metrics_every",
             self.metrics_every,
             "must be an integer >= 1",
+        )
+        check(
+            self.reception in ("lazy", "eager"),
+            "reception",
+            self.reception,
+            "must be one of 'lazy', 'eager'",
         )
         check_range("gap_hist_max", self.gap_hist_max, 0.0, 3600.0, lo_open=True)
         check(

@@ -97,6 +97,24 @@ def _f64(a: Any, n: int) -> np.ndarray:
     return np.ascontiguousarray(a)
 
 
+def _link_uniform(seed: np.uint64, g: Any, sender: Any, host: Any, n: int) -> np.ndarray:
+    """numpy :func:`cosim.network._kernels.link_uniform`: U[0, 1) of the packet of slot ``g``
+    from ``sender`` to ``host`` (broadcast together), SplitMix64 at counter (g n + sender) n +
+    host."""
+    u64 = np.uint64
+    nu = u64(n)
+    with np.errstate(over="ignore"):
+        g = np.atleast_1d(np.asarray(g, dtype=np.int64)).astype(u64)
+        s = np.atleast_1d(np.asarray(sender, dtype=np.int64)).astype(u64)
+        h = np.atleast_1d(np.asarray(host, dtype=np.int64)).astype(u64)
+        key = (g * nu + s) * nu + h
+        z = (key + u64(1)) * u64(0x9E3779B97F4A7C15) + u64(seed)
+        z = (z ^ (z >> u64(30))) * u64(0xBF58476D1CE4E5B9)
+        z = (z ^ (z >> u64(27))) * u64(0x94D049BB133111EB)
+        z ^= z >> u64(31)
+    return (z >> u64(11)).astype(np.float64) * (1.0 / 9007199254740992.0)
+
+
 class TrackEstimate(NamedTuple):
     """What a host knows of a target, (m,) arrays, SI; NaN where not ``valid``."""
 
@@ -206,8 +224,20 @@ class Radio:
         self.buf_tref = np.zeros((self.K, n))
         self.buf_slot = np.full((self.K, n), -1, dtype=np.int64)
         # last slot received, [host, sender]
-        self.last_rx = np.full((n, n), -1, dtype=np.int32)
-        self._last_rx_flat = self.last_rx.reshape(-1)
+        self.lazy = params.reception == "lazy"
+        if self.lazy:
+            # per (host, sender): [0] last slot received, [1] last slot decided, [2] gap base
+            self._pairs = np.full((3, n, n), -1, dtype=np.int32)
+            self._rx = self._pairs[0]
+            # batch ring: every row's range-test position and activity in the last R batches
+            self.R = self.K * self.sub
+            self._ring = np.zeros((2, self.R, n))
+            self._ring_on = np.zeros((self.R, n), dtype=bool)
+            self._ring_j = np.full(self.R, -1, dtype=np.int64)
+            self._seed = np.uint64(self.rng.bit_generator.random_raw())
+        else:
+            self._rx = np.full((n, n), -1, dtype=np.int32)
+        self._last_rx_flat = self._rx.reshape(-1)
         # truth of the last SUMO step
         self.t_truth: float | None = None
         self.truth = np.zeros((6, n))
@@ -244,7 +274,16 @@ class Radio:
         self._nakagami = params.loss_model == "nakagami"
         self._fading2 = params.fading_range * params.fading_range
         self._cs = params.estimator == "constant_speed"
-        if backend == "numba":
+        if self.lazy and backend == "numba":
+            self.set_truth = self._set_truth_lazy_numba  # type: ignore[method-assign]
+            self.estimate = self._estimate_lazy_numba  # type: ignore[method-assign]
+            self._batch = self._batch_lazy_numba  # type: ignore[method-assign]
+            self.record_tracking_error = self._record_numba  # type: ignore[method-assign]
+            self._resolve = self._resolve_numba  # type: ignore[method-assign]
+        elif self.lazy:
+            self.estimate = self._estimate_lazy_numpy  # type: ignore[method-assign]
+            self._batch = self._batch_lazy_numpy  # type: ignore[method-assign]
+        elif backend == "numba":
             self.set_truth = self._set_truth_numba  # type: ignore[method-assign]
             self.estimate = self._estimate_numba  # type: ignore[method-assign]
             self._batch = self._batch_numba  # type: ignore[method-assign]
@@ -288,10 +327,30 @@ class Radio:
         rows = np.asarray(rows, dtype=np.intp)
         if rows.size == 0:
             return
-        self.last_rx[rows, :] = -1
-        self.last_rx[:, rows] = -1
+        if self.lazy and self.backend == "numba":
+            _kernels.reset_lazy(rows.astype(np.int64), self.batches - 1, self.sub,
+                                self.sub_index, self._pairs, self.buf_slot)
+            return
+        self._rx[rows, :] = -1
+        self._rx[:, rows] = -1
         self.buf_slot[:, rows] = -1
         self._rebuild = True
+        if self.lazy:  # decided through the last batch; no gap base
+            g_last = (self.batches - 1 - self.sub_index) // self.sub
+            self._pairs[1, rows, :] = g_last
+            self._pairs[1][:, rows] = g_last[rows]
+            self._pairs[2, rows, :] = -1
+            self._pairs[2][:, rows] = -1
+
+    @property
+    def last_rx(self) -> np.ndarray:
+        """(n, n) int32: the slot of the last message each host (row) received from each sender
+        (column), -1 if none. Lazy reception: every pair is decided first (inspection only; the
+        hot path decides only the pairs it asks for)."""
+        if self.lazy:
+            h, s = np.divmod(np.arange(self.n * self.n, dtype=np.int64), self.n)
+            self._resolve(h, s)
+        return self._rx
 
     def estimate(self, hosts: np.ndarray, targets: np.ndarray, t: float) -> TrackEstimate:
         """Each host's estimate of its target at time ``t`` (s).
@@ -312,7 +371,7 @@ class Radio:
         hosts = np.asarray(hosts, dtype=np.intp)
         targets = np.asarray(targets, dtype=np.intp)
         tg = np.maximum(targets, 0)
-        slot = self.last_rx[hosts, tg].astype(np.int64)
+        slot = self._rx[hosts, tg].astype(np.int64)
         idx = slot % self.K
         idx *= self.n
         idx += tg
@@ -387,7 +446,9 @@ class Radio:
         """
         hosts = np.asarray(hosts, dtype=np.intp)
         targets = np.asarray(targets, dtype=np.intp)
-        slot = self.last_rx[hosts, targets].astype(np.int64)
+        if self.lazy:
+            self._resolve(hosts, targets)
+        slot = self._rx[hosts, targets].astype(np.int64)
         idx = (slot % self.K) * self.n + targets
         ok = (slot >= 0) & (self.buf_slot.reshape(-1)[idx] == slot)
         t_tx = self.t0 + self.phase[targets] + slot * self.params.period
@@ -409,7 +470,9 @@ class Radio:
 
     def local_map(self, host: int, t: float) -> tuple[np.ndarray, TrackEstimate]:
         """Host's local map at time ``t``: the rows it tracks (valid tracks) and their estimates."""
-        cand = np.flatnonzero(self.last_rx[host] >= 0)
+        if self.lazy:
+            self._resolve(np.full(self.n, host), np.arange(self.n))
+        cand = np.flatnonzero(self._rx[host] >= 0)
         est = self.estimate(np.full(cand.size, host), cand, t)
         keep = est.valid
         return cand[keep], TrackEstimate(*(a[keep] for a in est))
@@ -506,7 +569,7 @@ class Radio:
         out = np.empty((8, m))
         valid = np.empty(m, dtype=np.bool_)
         p = self.params
-        bad = _kernels.estimate(hosts, targets, float(t), self.last_rx, self.phase, self.buf,
+        bad = _kernels.estimate(hosts, targets, float(t), self._rx, self.phase, self.buf,
                                 self.buf_tref, self.buf_slot, self.length, p.period, self.t0,
                                 p.track_timeout, self._cs, p.max_curvature, out, valid)
         if bad >= 0:
@@ -534,6 +597,203 @@ class Radio:
             _f64(est.x, m), _f64(est.y, m), _f64(est.speed, m), _f64(est.age, m),
             np.ascontiguousarray(est.valid, dtype=np.bool_), _f64(true_x, m), _f64(true_y, m),
             _f64(true_speed, m), self.params.period, st.err_count, st.err_f)
+
+    # ------------------------------------------------------------------ lazy reception
+    def _set_truth_lazy_numba(
+        self,
+        t: float,
+        x: np.ndarray,
+        y: np.ndarray,
+        speed: np.ndarray,
+        accel: np.ndarray,
+        heading: np.ndarray,
+        yaw_rate: np.ndarray,
+        active: np.ndarray,
+    ) -> None:
+        """:meth:`set_truth` in one kernel (lazy: no neighbour list, no range test)."""
+        n = self.n
+        on = np.asarray(active, dtype=np.bool_)
+        if on.shape != (n,):
+            on = np.broadcast_to(on, (n,))
+        self.t_truth = float(t)
+        _kernels.lazy_truth(_f64(x, n), _f64(y, n), _f64(speed, n), _f64(accel, n),
+                            _f64(heading, n), _f64(yaw_rate, n), np.ascontiguousarray(on),
+                            self.truth, self.active)
+
+    def _batch_lazy_numba(self, j: int) -> None:
+        """Lazy batch: buffers only (one kernel); a sampled batch also counts its links."""
+        self.batches += 1
+        if self.t_truth is None:
+            return
+        sub = self.sub
+        g, sb = divmod(j, sub)
+        st = self.stats
+        nsnd = _kernels.lazy_batch(j, g, sb, sub != 1, self.active, self.sub_index, self.truth,
+                                   self.t_truth, self.buf, self.buf_tref, self.buf_slot,
+                                   st.counts, self._ring, self._ring_on, self._ring_j)
+        if nsnd and self.batches % self.params.metrics_every == 0:
+            p = self.params
+            pa, pb = _kernels.build_pairs(self.truth[0], self.truth[1], self.active,
+                                          p.comm_range)
+            self.rebuilds += 1
+            _kernels.lazy_links(pa, pb, self.truth, self.sub_index, sb, sub != 1, g, self._seed,
+                                p.per, self._nakagami, self._fading2, st.counts, st.dist_hist,
+                                st.inv_bin, st.n_dist)
+
+    def _resolve_numba(self, hosts: np.ndarray, targets: np.ndarray) -> None:
+        """Decide the pending receptions of the (host, target) pairs (one kernel call)."""
+        hosts = np.ascontiguousarray(hosts, dtype=np.int64)
+        targets = np.ascontiguousarray(targets, dtype=np.int64)
+        p = self.params
+        st = self.stats
+        bad = _kernels.lazy_resolve(hosts, targets, self.batches - 1, self.sub, self.sub_index,
+                                    self._ring, self._ring_on, self._ring_j, self._seed,
+                                    self._comm2, p.per, self._nakagami, self._fading2,
+                                    self._pairs, st.gap_hist, st.n_gap)
+        if bad >= 0:
+            raise IndexError(
+                f"host {hosts[bad]} / target {targets[bad]} out of range for {self.n} rows"
+            )
+
+    def _estimate_lazy_numba(self, hosts: np.ndarray, targets: np.ndarray,
+                             t: float) -> TrackEstimate:
+        """:meth:`estimate` (lazy): resolve the pairs and estimate in one kernel call."""
+        hosts = np.ascontiguousarray(hosts, dtype=np.int64)
+        targets = np.ascontiguousarray(targets, dtype=np.int64)
+        if hosts.ndim != 1 or targets.shape != hosts.shape:
+            raise ValueError(
+                f"hosts {hosts.shape} and targets {targets.shape} must be (m,) arrays of one "
+                "length"
+            )
+        m = hosts.shape[0]
+        out = np.empty((8, m))
+        valid = np.empty(m, dtype=np.bool_)
+        p = self.params
+        st = self.stats
+        bad = _kernels.estimate_lazy(
+            hosts, targets, float(t), self.batches - 1, self.sub, self.sub_index, self._ring,
+            self._ring_on, self._ring_j, self._seed, self._comm2, p.per, self._nakagami,
+            self._fading2, self._pairs, st.gap_hist, st.n_gap, self.phase, self.buf,
+            self.buf_tref, self.buf_slot, self.length, p.period, self.t0, p.track_timeout,
+            self._cs, p.max_curvature, out, valid)
+        if bad >= 0:
+            raise IndexError(
+                f"host {hosts[bad]} / target {targets[bad]} out of range for {self.n} rows"
+            )
+        return TrackEstimate(*out, valid)
+
+    # numpy reference of the lazy reception (same draws: tests/network/test_lazy.py)
+    def _resolve(self, hosts: np.ndarray, targets: np.ndarray) -> None:
+        """Decide the pending receptions of the (host, target) pairs, pair by pair in order:
+        the sender's slots after what was decided (at most the K slots of the batch ring), in
+        slot order; see :func:`cosim.network._kernels.lazy_resolve`."""
+        p = self.params
+        n, sub, R, K = self.n, self.sub, self.R, self.K
+        jlast = self.batches - 1
+        rx, res, gf = self._pairs
+        ring, ring_on, ring_j = self._ring, self._ring_on, self._ring_j
+        for h, s in zip(np.asarray(hosts).tolist(), np.asarray(targets).tolist()):
+            if h < 0 or h >= n or s >= n:
+                raise IndexError(f"host {h} / target {s} out of range for {n} rows")
+            if s < 0 or s == h:
+                continue
+            si = int(self.sub_index[s])
+            gl = (jlast - si) // sub
+            r0 = int(res[h, s])
+            if r0 >= gl:
+                continue
+            start, base = r0 + 1, int(gf[h, s])
+            if start < gl - K + 1:  # a hole older than the ring: the gap base is unknown
+                start, base = gl - K + 1, -1
+            gs = np.arange(start, gl + 1, dtype=np.int64)
+            jj = gs * sub + si
+            rr = jj % R
+            a, b = min(h, s), max(h, s)
+            dx = ring[0, rr, a] - ring[0, rr, b]
+            dy = ring[1, rr, a] - ring[1, rr, b]
+            d2 = dx * dx + dy * dy
+            chance = (ring_j[rr] == jj) & ring_on[rr, s] & ring_on[rr, h]
+            chance &= d2 <= self._comm2
+            ok = _link_uniform(self._seed, gs, s, h, n) < delivery_probability(d2, p)
+            got = gs[chance & ok]
+            if got.size:
+                seq = got if base < 0 else np.concatenate((np.array([base]), got))
+                self.stats.add_gaps(np.diff(seq))
+                base = int(got[-1])
+                rx[h, s] = base
+            res[h, s] = gl
+            gf[h, s] = base
+
+    def _estimate_lazy_numpy(self, hosts: np.ndarray, targets: np.ndarray,
+                             t: float) -> TrackEstimate:
+        self._resolve(hosts, targets)
+        return Radio.estimate(self, hosts, targets, t)
+
+    def _pairs_in_range(self) -> tuple[np.ndarray, np.ndarray]:
+        """All active pairs (a < b) within ``comm_range`` of the current truth, (p,) twice."""
+        rows = np.flatnonzero(self.active)
+        x, y = self.truth[0], self.truth[1]
+        method = self.neighbour_search
+        if method == "auto":
+            method = "dense" if rows.size <= DENSE_MAX_N else "kdtree"
+        if rows.size < 2:
+            pairs = np.zeros((0, 2), dtype=np.intp)
+        elif method == "dense":
+            pairs = np.argwhere(np.triu(np.ones((rows.size, rows.size), dtype=bool), 1))
+        else:
+            tree = cKDTree(np.column_stack((x[rows], y[rows])))
+            pairs = tree.query_pairs(self.params.comm_range * (1.0 + 1e-9) + 1e-9,
+                                     output_type="ndarray")
+        pa = rows[pairs[:, 0]].astype(np.int64)
+        pb = rows[pairs[:, 1]].astype(np.int64)
+        pa, pb = np.minimum(pa, pb), np.maximum(pa, pb)
+        dx = x[pa] - x[pb]
+        dy = y[pa] - y[pb]
+        keep = dx * dx + dy * dy <= self._comm2  # exactly the kernels' test
+        return pa[keep], pb[keep]
+
+    def _batch_lazy_numpy(self, j: int) -> None:
+        """Lazy batch: the senders' and the batch ring's rows; on a sampled batch, every
+        in-range link of the batch is decided (the draws its pair will see) and counted."""
+        self.batches += 1
+        if self.t_truth is None:
+            return
+        p = self.params
+        g, sb = divmod(j, self.sub)
+        snd = self.active if self.sub == 1 else self.active & (self.sub_index == sb)
+        row = g % self.K
+        if self.sub == 1:
+            self.buf[:, row] = self.truth
+            self.buf_tref[row] = self.t_truth
+            self.buf_slot[row] = np.where(snd, g, -1)
+        else:
+            s = np.flatnonzero(snd)
+            self.buf[:, row, s] = self.truth[:, s]
+            self.buf_tref[row, s] = self.t_truth
+            self.buf_slot[row, s] = g
+        n_snd = int(np.count_nonzero(snd))
+        self.stats.broadcasts += n_snd
+        rr = j % self.R
+        self._ring[:, rr] = self.truth[:2]
+        self._ring_on[rr] = self.active
+        self._ring_j[rr] = j
+        if n_snd == 0 or self.batches % p.metrics_every:
+            return
+        pa, pb = self._pairs_in_range()
+        self.rebuilds += 1
+        x, y = self.truth[0], self.truth[1]
+        dx = x[pa] - x[pb]
+        dy = y[pa] - y[pb]
+        d2 = np.tile(dx * dx + dy * dy, 2)
+        sender = np.concatenate((pa, pb))
+        host = np.concatenate((pb, pa))
+        att = snd[sender]
+        sender, host, d2 = sender[att], host[att], d2[att]
+        ok = _link_uniform(self._seed, g, sender, host, self.n) < delivery_probability(d2, p)
+        st = self.stats
+        st.attempted += int(sender.size)
+        st.delivered += int(np.count_nonzero(ok))
+        st.add_links(d2, ok)
 
     # ------------------------------------------------------------------ the process
     def _run(self) -> Generator[simpy.Event, Any, None]:
