@@ -40,16 +40,20 @@ def plain_sumo(sc) -> float:
 
 def mode_scenario(sc, mode: str):
     """``sc`` in ``mode``: "cfm", "dil", or a variant "dil+radio" (radio without FCW) /
-    "dil+NAME" (FCW algorithm NAME)."""
+    "dil+NAME" (FCW algorithm NAME) / "dil+NAME:silent" (shadow mode: warnings, no alerts to
+    the drivers; the computing cost of the FCW without its effect on the traffic)."""
     from cosim.scenario import scenario_from_dict, scenario_to_dict
 
     d = scenario_to_dict(sc)
     base, _, extra = mode.partition("+")
+    extra, _, flag = extra.partition(":")
     d["mode"] = base
     if extra == "radio":
         d["radio"]["always_on"] = True
     elif extra:
         d["fcw"]["algorithm"] = extra
+    if flag == "silent":  # shadow-mode FCW: warnings without the drivers' response
+        d["fcw"]["driver_response"] = False
     return scenario_from_dict(d, base_dir=sc.base_dir)
 
 

@@ -139,6 +139,7 @@ class Engine:
             self.fcw_eval = fcw.evaluator(sc.fcw)
             self.episodes = fcw.AlertEpisodes(n, sc.fcw.holdoff)
             self._fcw_every = max(1, int(round(sc.fcw.period / sc.step_length)))
+        self._alert_drivers = sc.mode == "dil" and sc.fcw.driver_response
         from cosim.metrics.smoothness import Smoothness
 
         self.smooth = Smoothness(n, sc.step_length) if self.needs_state_every_step else None
@@ -389,7 +390,8 @@ class Engine:
         st = self.bridge.state
         v, a = self._own_motion()
         on = st.active & ~st.wrecked
-        if self.smooth is not None:
+        warm = self.t >= self.sc.output.warmup  # the distributions start after the warm-up
+        if self.smooth is not None and warm:
             self.smooth.add(a, on, self._cls64)
         self._acc_ring[k % self._acc_lag] = a
         sample = k % self._thw_every == 0
@@ -399,8 +401,9 @@ class Engine:
         if sample:
             # headway history for attribution ("2 s before the crash"), at the sampling rate
             self._thw_ring[(k // self._thw_every) % self._thw_lag] = thw
-            self.thw_hist.add(thw, self._cls64)  # NaN (no leader, off the road) is skipped
-            self.ttc_hist.add(ttc_true, self._cls64)
+            if warm:
+                self.thw_hist.add(thw, self._cls64)  # NaN (no leader, off the road) skipped
+                self.ttc_hist.add(ttc_true, self._cls64)
         self.warnings.update(self.t, ttc_true, self._collided_now)
         if not self.radio_on:
             return
@@ -426,7 +429,7 @@ class Engine:
         alert_h = self.fcw_eval(rng_, vh, a[hosts], est.speed, est.accel)
         alert = host_alerts(self.pop.n, hosts, alert_h, est.valid, v, self.sc.fcw.min_speed)
         new = self.episodes.update(self.t, alert)
-        if self.sc.mode == "dil":
+        if self._alert_drivers:
             # every alert (not only a new warning episode) calls the driver's emergency state
             self.driver.alert(alert, self.t)
         if k % (10 * self._fcw_every) == 0:  # tracking error sampled once a second

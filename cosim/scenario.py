@@ -108,9 +108,14 @@ class OutputParams:
     kinematics: bool = False
     """acceleration and jerk statistics (summary "kinematics"); always on in dil mode and with
     FCW; in plain cfm mode it makes cosim read SUMO every step (slower)"""
+    warmup: float = 0.0
+    """s: the distributions (time headway, TTC, acceleration and jerk) start after this warm-up;
+    the fleet starts from rest all at once and its start-up transient dominates the jerk of
+    short runs (about 60-120 s on the ring). Collisions and warnings are counted from t = 0"""
 
     def __post_init__(self) -> None:
         check_range("headway_every", self.headway_every, 0.01, 3600.0)
+        check_range("warmup", self.warmup, 0.0, 1.0e7)
 
 
 @dataclass(frozen=True)

@@ -253,6 +253,10 @@ class FcwParams:
     """m/s: no alert while the host is slower (10 km/h, the activation speed of production FCW
     systems; ISO 15623 lets systems stay silent at low speed). Without it a car standing at s0
     behind a stopped car is warned again and again (NHTSA: miss distance 2 m <= 2 m threshold)"""
+    driver_response: bool = True
+    """False: shadow mode. Warnings are computed, logged and classified, but the drivers are not
+    alerted (how production FCW systems are evaluated in naturalistic driving studies; it also
+    separates the FCW's computing cost from its effect on the traffic)"""
     camp: CampParams = field(default_factory=CampParams)
     camp_alt: CampAltParams = field(default_factory=CampAltParams)
     nhtsa: NhtsaLevelsParams = field(default_factory=NhtsaLevelsParams)

@@ -57,6 +57,16 @@ def test_nhtsa_early_warns_and_follower_brakes_fully_13s_later():
     assert tr["gap"].min() > 2.0
 
 
+def test_shadow_mode_fcw_warns_but_the_follower_does_not_react():
+    res = two_cars({"algorithm": "nhtsa-early", "driver_response": False})
+    assert len(res.warnings) >= 1  # the same warning is computed and logged ...
+    assert T_BRAKE <= float(res.warnings["time"].iloc[0]) <= T_BRAKE + 0.5
+    tr = res.traces[res.traces["row"] == 0]
+    assert (tr["state"] != 2).all()  # ... but nobody enters the emergency state
+    assert len(res.collisions) == 1  # and the distracted follower crashes as without FCW
+    assert res.warnings["outcome"].iloc[0] == "collision"  # the warned host went on to crash
+
+
 @pytest.fixture(scope="module")
 def dil_attentive():
     sc = load_scenario(overrides={"mode": "dil", "duration": 1800.0,
@@ -106,3 +116,16 @@ def test_dil_with_3_percent_distraction_crashes_are_attributed():
     # the fleet stays whole: on the road, waiting for SUMO's insertion or for a free gap
     s = res.summary
     assert s["active_at_end"] + s["pending_insertion_at_end"] + s["waiting_for_reinsertion"] == 150
+
+
+def test_warmup_keeps_the_start_up_out_of_the_distributions():
+    def summary(warmup):
+        sc = load_scenario(overrides={"mode": "dil", "duration": 20.0, "fleet.vehicles": 20,
+                                      "population.exact_counts": [4, 9, 7],
+                                      "output.warmup": warmup})
+        return run(sc).summary
+    full, late = summary(0.0), summary(10.0)
+    n_full, n_late = full["kinematics"]["all"]["samples"], late["kinematics"]["all"]["samples"]
+    assert 0.45 * n_full < n_late < 0.55 * n_full
+    # the start from rest (the fleet's launch) is the roughest part of the run
+    assert late["kinematics"]["all"]["p99_abs_jerk"] < full["kinematics"]["all"]["p99_abs_jerk"]
