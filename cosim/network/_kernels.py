@@ -649,3 +649,109 @@ def reset_lazy(rows, jlast, sub, sub_index, pairs, buf_slot):
             pairs[0, o, r] = -1
             pairs[1, o, r] = (jlast - sub_index[r]) // sub
             pairs[2, o, r] = -1
+
+
+@numba.njit(cache=True)
+def lazy_sample(truth, active, sub_index, sb, sub_mode, g, seed, per, nakagami, fading2, reach,
+                counts, dist_hist, inv_bin, n_dist):
+    """:func:`lazy_links` of every active pair within ``reach`` (m), found in the same pass.
+
+    Cell list (cells of side ``reach``, rows counting-sorted by cell) visited with a half
+    stencil (own cell after the row, then the 4 forward cells), so each candidate pair is
+    tested once and no pair list is built; the order does not matter (the draws are keyed by
+    the link). Returns 1, or 0 when the grid would have more than 16 m + 64 cells for m active
+    rows (the caller then uses :func:`build_pairs` + :func:`lazy_links`).
+    """
+    n = truth.shape[1]
+    rows = np.empty(n, np.int64)
+    m = 0
+    xmin = np.inf
+    ymin = np.inf
+    xmax = -np.inf
+    ymax = -np.inf
+    for i in range(n):
+        if active[i]:
+            rows[m] = i
+            m += 1
+            xmin = min(xmin, truth[0, i])
+            xmax = max(xmax, truth[0, i])
+            ymin = min(ymin, truth[1, i])
+            ymax = max(ymax, truth[1, i])
+    if m < 2:
+        return 1
+    inv = 1.0 / reach
+    nxg = np.int64(math.floor((xmax - xmin) * inv)) + 1
+    nyg = np.int64(math.floor((ymax - ymin) * inv)) + 1
+    if nxg * nyg > 16 * m + 64:
+        return 0
+    ncell = nxg * nyg
+    start = np.zeros(ncell + 1, np.int64)
+    cell = np.empty(m, np.int64)
+    for q in range(m):
+        r = rows[q]
+        c = np.int64(math.floor((truth[0, r] - xmin) * inv)) * nyg + np.int64(
+            math.floor((truth[1, r] - ymin) * inv))
+        cell[q] = c
+        start[c + 1] += 1
+    for c in range(ncell):
+        start[c + 1] += start[c]
+    fill = start[:ncell].copy()
+    srt = np.empty(m, np.int64)
+    for q in range(m):
+        c = cell[q]
+        srt[fill[c]] = rows[q]
+        fill[c] += 1
+    comm2 = reach * reach
+    p_ok = 1.0 - per
+    att = 0
+    dlv = 0
+    for c in range(ncell):
+        cx = c // nyg
+        cy = c - cx * nyg
+        for i in range(start[c], start[c + 1]):
+            a = srt[i]
+            xa = truth[0, a]
+            ya = truth[1, a]
+            for k in range(5):  # own cell (after i), then (+1,-1), (+1,0), (+1,+1), (0,+1)
+                if k == 0:
+                    lo = i + 1
+                    hi = start[c + 1]
+                else:
+                    ddx = 0 if k == 4 else 1
+                    ddy = 1 if k == 4 else k - 2
+                    ix = cx + ddx
+                    iy = cy + ddy
+                    if ix >= nxg or iy < 0 or iy >= nyg:
+                        continue
+                    d = ix * nyg + iy
+                    lo = start[d]
+                    hi = start[d + 1]
+                for jp in range(lo, hi):
+                    b = srt[jp]
+                    dx = xa - truth[0, b]
+                    dy = ya - truth[1, b]
+                    d2 = dx * dx + dy * dy
+                    if d2 > comm2:
+                        continue
+                    if nakagami:
+                        u = d2 / fading2
+                        p_ok = (1.0 - per) * (math.exp(-3.0 * u) * (1.0 + 3.0 * u + 4.5 * u * u))
+                    na = 0
+                    nd = 0
+                    if not sub_mode or sub_index[a] == sb:
+                        na += 1
+                        nd += link_uniform(seed, g, a, b, n) < p_ok
+                    if not sub_mode or sub_index[b] == sb:
+                        na += 1
+                        nd += link_uniform(seed, g, b, a, n) < p_ok
+                    if na:
+                        db = np.int64(math.sqrt(d2) * inv_bin)
+                        if db > n_dist - 1:
+                            db = n_dist - 1
+                        dist_hist[2 * db] += na - nd
+                        dist_hist[2 * db + 1] += nd
+                        att += na
+                        dlv += nd
+    counts[1] += att
+    counts[2] += dlv
+    return 1

@@ -633,9 +633,14 @@ class Radio:
                                    st.counts, self._ring, self._ring_on, self._ring_j)
         if nsnd and self.batches % self.params.metrics_every == 0:
             p = self.params
+            self.rebuilds += 1
+            if _kernels.lazy_sample(self.truth, self.active, self.sub_index, sb, sub != 1, g,
+                                    self._seed, p.per, self._nakagami, self._fading2,
+                                    p.comm_range, st.counts, st.dist_hist, st.inv_bin,
+                                    st.n_dist):
+                return
             pa, pb = _kernels.build_pairs(self.truth[0], self.truth[1], self.active,
                                           p.comm_range)
-            self.rebuilds += 1
             _kernels.lazy_links(pa, pb, self.truth, self.sub_index, sb, sub != 1, g, self._seed,
                                 p.per, self._nakagami, self._fading2, st.counts, st.dist_hist,
                                 st.inv_bin, st.n_dist)

@@ -8,6 +8,8 @@ standing and braking vehicles, re-insertions, both loss models and sub-stepped b
 
 from __future__ import annotations
 
+import dataclasses
+
 import numpy as np
 import pytest
 import simpy
@@ -83,8 +85,10 @@ CASES = [
 ]
 
 
+@pytest.mark.parametrize("reception", ["lazy", "eager"])
 @pytest.mark.parametrize(("n", "dt", "params"), CASES)
-def test_numba_equals_numpy_over_a_run(n, dt, params):
+def test_numba_equals_numpy_over_a_run(n, dt, params, reception):
+    params = dataclasses.replace(params, reception=reception)
     radios = []
     envs = []
     for backend in ("numpy", "numba"):
@@ -135,8 +139,9 @@ def _close_metrics(m1, m2) -> bool:
 
 
 def test_receptions_do_not_depend_on_neighbour_search_or_skin():
-    """Canonical link order: dense, k-d tree and cell list, any skin, draw the same losses."""
-    params = RadioParams(per=0.3)
+    """Canonical link order: dense, k-d tree and cell list, any skin, draw the same losses
+    (eager reception: the lazy one has no Verlet list; its draws are keyed by the link)."""
+    params = RadioParams(per=0.3, reception="eager")
     runs = []
     for kw in ({"backend": "numpy", "neighbour_search": "dense"},
                {"backend": "numpy", "neighbour_search": "kdtree", "skin": 5.0},

@@ -29,8 +29,9 @@ def all_pairs(n):
     return h[m], g[m]
 
 
+@pytest.mark.parametrize("reception", ["lazy", "eager"])
 @pytest.mark.parametrize("dt", [0.1, 0.05, 0.2])
-def test_per0_estimate_equals_truth_at_each_reception(ring_truth, dt):
+def test_per0_estimate_equals_truth_at_each_reception(ring_truth, dt, reception):
     n, circ, v = 30, 1200.0, 15.0
     r_c = circ / (2 * np.pi)
     hosts, targets = all_pairs(n)
@@ -61,7 +62,7 @@ def test_per0_estimate_equals_truth_at_each_reception(ring_truth, dt):
         assert np.allclose(est.y, yt[targets], atol=1e-7)
         seen.append(rec["msg_cnt"].max())
 
-    params = RadioParams(per=0.0, comm_range=1000.0)
+    params = RadioParams(per=0.0, comm_range=1000.0, reception=reception)
     radio = run_ring(ring_truth, params, n=n, circ=circ, steps=int(round(15.0 / dt)), dt=dt,
                      check=check)
     m = radio.metrics()
@@ -72,13 +73,15 @@ def test_per0_estimate_equals_truth_at_each_reception(ring_truth, dt):
     assert max(seen) == 127
 
 
+@pytest.mark.parametrize("reception", ["lazy", "eager"])
 @pytest.mark.parametrize("per", [0.3, 0.05, 0.8])
-def test_delivered_fraction_within_binomial_bounds(ring_truth, per):
-    params = RadioParams(per=per, comm_range=5000.0)
+def test_delivered_fraction_within_binomial_bounds(ring_truth, per, reception):
+    params = RadioParams(per=per, comm_range=5000.0, reception=reception)
     radio = run_ring(ring_truth, params, n=40, steps=100, seed=7)
     tot = radio.metrics()["totals"]
     n_att, n_del = tot["attempted"], tot["delivered"]
-    assert n_att == 40 * 39 * 100
+    # eager: every link of every batch; lazy: the links of the sampled batches (1 in 10)
+    assert n_att == 40 * 39 * (100 if reception == "eager" else 10)
     lo, hi = stats.binom.interval(0.999, n_att, 1.0 - per)
     assert lo <= n_del <= hi
 
@@ -131,11 +134,13 @@ def test_same_seed_same_receptions(ring_truth):
     assert not np.array_equal(a.last_rx, c.last_rx)
 
 
-def test_braking_leader_constant_acceleration_beats_constant_speed(braking_pair):
+@pytest.mark.parametrize("reception", ["lazy", "eager"])
+def test_braking_leader_constant_acceleration_beats_constant_speed(braking_pair, reception):
     errs = {}
     for est_name in ("constant_acceleration", "constant_speed"):
         env = simpy.Environment()
-        params = RadioParams(per=0.5, estimator=est_name, track_timeout=2.0)
+        params = RadioParams(per=0.5, estimator=est_name, track_timeout=2.0,
+                             reception=reception)
         radio = Radio(env, params, 2, np.random.default_rng(11), 4.5, 1.8)
         e = []
         for k in range(60):
