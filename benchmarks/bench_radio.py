@@ -6,7 +6,8 @@ broadcast cost per step (set_truth + env.run, i.e. sending, loss draws, map upda
 metrics), estimate cost per step (every host's estimate of its leader, what FCW calls),
 microseconds per vehicle per step and per packet-receiver link, and the 1,500 / 150 ratio
 (linear scaling = 1.0 per vehicle), for the compiled backend (default) and the numpy
-reference in the same run (ratio). Also the numba kernels' first-call (compile / cache load)
+reference in the same run (ratio); first the lazy reception (the default) against the eager
+one, both compiled, whole radio per step. Also the numba kernels' first-call (compile / cache load)
 times in a fresh process, and the reference's Verlet-list build, dense vs k-d tree, to justify
 ``DENSE_MAX_N``. Best of several repeats of the mean over the fastest 90 % of steps (the
 machine is shared and noisy; the trimmed steps are preemptions, not rebuilds).
@@ -34,7 +35,8 @@ def ring(n: int, circ: float, t: float, v: float = 15.0):
 STAGES = ("set_truth", "batch", "estimate", "record")
 
 
-def bench(n: int, steps: int, backend: str, repeats: int = 3) -> dict[str, float]:
+def bench(n: int, steps: int, backend: str, repeats: int = 3,
+          reception: str = "eager") -> dict[str, float]:
     """Per-stage us/step of the engine's call pattern: set_truth + env.run (the batch) every
     step, every host's estimate of its leader every step, record_tracking_error once a second
     (10 steps) with that estimate, metrics() once at the end (reported per call)."""
@@ -45,8 +47,8 @@ def bench(n: int, steps: int, backend: str, repeats: int = 3) -> dict[str, float
     best = dict.fromkeys(STAGES, np.inf)
     for _ in range(repeats):
         env = simpy.Environment()
-        radio = Radio(env, RadioParams(), n, np.random.default_rng(0), 4.5, 1.8, step=0.1,
-                      backend=backend)
+        radio = Radio(env, RadioParams(reception=reception), n, np.random.default_rng(0), 4.5,
+                      1.8, step=0.1, backend=backend)
         for k in range(50):  # warm-up
             radio.set_truth(k * 0.1, *truths[k])
             env.run(until=(k + 1) * 0.1)
@@ -77,7 +79,9 @@ def bench(n: int, steps: int, backend: str, repeats: int = 3) -> dict[str, float
         # sampled metrics (one batch in ten); record is a mean over all steps (1 in 10 calls)
         keep = int(0.9 * steps)
         for s in STAGES:
-            val = tm[s].mean() if s == "record" else np.sort(tm[s])[:keep].mean()
+            # lazy: the batch's cost is bimodal (1 in 10 sampled), so its plain mean is used
+            plain = s == "record" or (s == "batch" and reception == "lazy")
+            val = tm[s].mean() if plain else np.sort(tm[s])[:keep].mean()
             best[s] = min(best[s], val * 1e6)
         a = time.perf_counter()
         radio.metrics()
@@ -86,7 +90,7 @@ def bench(n: int, steps: int, backend: str, repeats: int = 3) -> dict[str, float
         links = (radio.stats.attempted - att0) / steps
         rebuild_every = steps / max(radio.rebuilds - reb0, 1)
     best["total"] = sum(best[s] for s in STAGES)
-    return {"n": n, "backend": backend, **best, "links": links,
+    return {"n": n, "backend": backend, "reception": reception, **best, "links": links,
             "rebuild_every_steps": rebuild_every}
 
 
@@ -102,7 +106,7 @@ x, y = 300 * np.cos(th), 300 * np.sin(th)
 tr = (x, y, np.full(n, 15.0), np.zeros(n), th + np.pi / 2, np.full(n, 0.05), np.ones(n, bool))
 res = {"import": t_imp}
 env = simpy.Environment()
-r = Radio(env, RadioParams(), n, np.random.default_rng(0))
+r = Radio(env, RadioParams(reception="eager"), n, np.random.default_rng(0))
 def clock(name, f, *a):
     t = time.perf_counter(); f(*a); res[name] = time.perf_counter() - t
 clock("set_truth (set_truth, build_pairs, range_pairs)", r.set_truth, 0.0, *tr)
@@ -112,6 +116,12 @@ e = r.estimate(np.arange(n), (np.arange(n) + 1) % n, 0.1)
 clock("tracking_errors", r.record_tracking_error, 0.1, np.arange(n), np.arange(n), x, y,
       tr[2], e)
 clock("_extrapolate1 (alone)", K._extrapolate1, 0., 0., 1., 0., 0., 0., 1., False, 0.2)
+env = simpy.Environment()
+r = Radio(env, RadioParams(metrics_every=1), n, np.random.default_rng(0))
+clock("lazy_truth", r.set_truth, 0.0, *tr)
+clock("lazy_batch + lazy_sample", env.run, 0.1)
+clock("estimate_lazy (lazy_resolve, estimate)", r.estimate, np.arange(n),
+      (np.arange(n) + 1) % n, 0.1)
 print(repr(res))
 """
 
@@ -155,11 +165,26 @@ def main() -> None:
     for n in (50, 96, 150, 300):
         print(f"  n={n:5d}  dense {bench_build(n, 'dense'):8.1f}  kdtree "
               f"{bench_build(n, 'kdtree'):8.1f}")
+    print("\nlazy vs eager reception (numba), whole radio per SUMO step (set_truth + batch + "
+          "estimate of every host's leader + record once a second), us:")
+    print(f"  {'n':>5s} {'reception':9s} " + " ".join(f"{s:>10s}" for s in STAGES)
+          + f" {'total':>9s} {'us/veh':>7s}")
+    lz = {}
+    for n, steps in ((150, 1000), (1500, 150)):
+        for rec in ("eager", "lazy"):
+            r = lz[n, rec] = bench(n, steps, "numba", reception=rec)
+            print(f"  {n:5d} {rec:9s} " + " ".join(f"{r[s]:10.1f}" for s in STAGES)
+                  + f" {r['total']:9.1f} {r['total'] / n:7.3f}")
+        print(f"  n={n}: lazy / eager = {lz[n, 'lazy']['total'] / lz[n, 'eager']['total']:.3f}")
+    print(f"  goal (lead's brief): lazy <= 20 us/step at 150: {lz[150, 'lazy']['total']:.1f}; "
+          f"lazy scaling per vehicle 1500 / 150 = "
+          f"{(lz[1500, 'lazy']['total'] / 1500) / (lz[150, 'lazy']['total'] / 150):.2f}")
     res = {}
     for n, steps in ((150, 600), (1500, 100)):
         for backend in ("numpy", "numba"):
             res[n, backend] = bench(n, steps, backend)
-    print("\nper SUMO step (best of 3 runs, each the mean of the fastest 90 % of steps), us:")
+    print("\neager reception, numba vs numpy reference")
+    print("per SUMO step (best of 3 runs, each the mean of the fastest 90 % of steps), us:")
     print(f"  {'n':>5s} {'backend':8s} " + " ".join(f"{s:>10s}" for s in STAGES)
           + f" {'total':>9s} {'us/veh':>7s} {'metrics()':>9s}")
     for (n, backend), r in res.items():

@@ -20,6 +20,12 @@ between numpy's and LLVM's implementations).
   or constant speed, constant curvature), NaN where invalid.
 - :func:`tracking_errors`: score estimates against the truth into the age-binned accumulators.
 
+Lazy reception (``RadioParams.reception = "lazy"``, see :mod:`cosim.network.radio`):
+:func:`link_uniform` (the counter-based per-packet uniform), :func:`lazy_truth`,
+:func:`lazy_batch` (buffers and batch ring only), :func:`lazy_sample` (a sampled batch's links
+counted, cell list in the same pass; :func:`lazy_links` over a pair list as the fallback),
+:func:`lazy_resolve`, :func:`estimate_lazy` (resolve + :func:`estimate`), :func:`reset_lazy`.
+
 All kernels are ``@numba.njit(cache=True)`` without fastmath or parallel; arguments always have
 the same dtypes (float64, int64, int32 for ``last_rx``, uint8 for the loss bytes, bool). Hot
 loops call no jitted helper that takes arrays: such a call reference-counts each array

@@ -4,7 +4,10 @@ All accumulators are fixed-size integer/float histograms updated with ``np.binco
 so the cost does not grow with the run length. :meth:`RadioMetrics.to_dict` gives a JSON-ready
 dict (lists and floats; ``None`` where a bin is empty).
 
-The totals (messages sent, packet-receiver pairs attempted within range, delivered) are exact;
+With ``reception = "lazy"`` (default) the attempted / delivered totals are over the sampled
+batches and the gaps are those of the pairs someone tracks (see :mod:`cosim.network.radio`).
+With ``"eager"``: the totals (messages sent, packet-receiver pairs attempted within range,
+delivered) are exact;
 the per-link histograms (delivery by distance, gaps) are sampled every ``metrics_every``
 batches (an unbiased sample in time); the tracking error is scored whenever the engine calls
 ``record_tracking_error``.

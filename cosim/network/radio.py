@@ -40,11 +40,60 @@ Timing (our choices, documented for the README):
   pairs within range. Compiled backend: a cell list in :mod:`cosim.network._kernels`; numpy
   reference: k-d tree, or a dense distance matrix for small fleets.
 
+Reception (``RadioParams.reception``; ours, documented for the README):
+
+- ``"lazy"`` (default): a batch only stores what was sent (the senders' BSM ring buffer, as
+  eager) and a ring over the last R = K * sub batches of every row's range-test position and
+  active flag. The loss of the packet of slot g on link sender s -> host h is an independent
+  Bernoulli draw that nobody needs until someone asks what h knows of s, so it is decided
+  then: ``estimate``, ``record_tracking_error`` (through its estimate), ``local_map``,
+  ``last_bsm`` and the ``last_rx`` property first *resolve* their (host, sender) pairs. Per
+  pair we keep the last slot received, the last slot decided ("resolved through") and the
+  base of the inter-reception gaps. Resolving decides, in slot order, every slot of the
+  sender after max(resolved through, last slot - K) whose batch has run: a chance when that
+  batch's ring row holds both rows active and within ``comm_range`` (the positions of the
+  last ``set_truth`` before the batch, as eager), delivered when the link's uniform is below
+  (1 - PER) [times P_nak(d)]. Older slots are never decided: a message older than K slots is
+  stale anyway (K = floor(timeout / period) + 2), so a valid track, its estimate and its age
+  have the same joint law as eager for every pair anybody looks at. (For a *stale* track of
+  a pair not asked for K slots the reported age is that of the last reception decided, an
+  upper bound of eager's; it is > ``track_timeout`` either way and nothing uses it.)
+- The uniforms are counter-based: u(g, s, h) = SplitMix64 (Steele, Lea and Flood 2014) at
+  counter (g n + s) n + h of a stream seeded once from the radio's generator
+  (:func:`cosim.network._kernels.link_uniform`). Each packet-receiver pair has its own draw
+  whatever the order or time of the question, so the same seed gives the same receptions
+  whatever is queried when (tests/network/test_lazy.py), and deciding a link for a metric
+  changes nothing for its pair.
+- Metrics in lazy mode: every ``metrics_every``-th batch decides every in-range link of that
+  batch (the same draws its pair will see; a cell list over the batch's positions) and counts
+  it: ``delivery_by_distance`` as eager, and ``totals.attempted`` / ``totals.delivered`` are
+  over these sampled batches only (eager: every batch; ``totals.broadcasts`` is exact in both;
+  ``metrics()["reception"]`` says which). ``inter_reception_gap`` counts every reception of
+  a pair whose slots since its previous reception were all decided (no slot skipped because
+  it had fallen out of the K-slot window): in practice the pairs someone tracks (the FCW's
+  host-leader pairs, asked every step), i.e. the gap distribution of tracked links, not of
+  all links as eager's sampled batches (the same law when all links are alike, e.g. the
+  constant loss model). A host asked once after a long silence contributes only the gaps
+  between receptions within the last K slots.
+- ``reset_rows`` forgets the rows' pairs in both directions and marks them decided through
+  the last batch (nothing sent before the reset counts), gap base cleared.
+- ``"eager"``: every in-range link of every batch draws its loss at the batch (loss bytes
+  below, the stream of rounds 1-5), with exact totals of all links; kept for comparison.
+  Lazy and eager use different random streams: the same law (chi-square tests of track ages
+  and gaps), not the same numbers.
+
+The rest of this section describes the eager decision.
+
 Backends: ``backend="numba"`` (default) runs each stage as one compiled kernel
 (:mod:`cosim.network._kernels`): ``set_truth`` also does the Verlet check and the range test
 of the next batch (the truth does not change between the two), a batch is one kernel call
 (plus one for tied bytes), ``estimate`` and ``record_tracking_error`` one each.
 ``backend="numpy"`` is the readable reference (the same results: tests/network/test_kernels.py).
+Lazy, numba: ``set_truth`` = :func:`~cosim.network._kernels.lazy_truth`, a batch =
+:func:`~cosim.network._kernels.lazy_batch` (+ :func:`~cosim.network._kernels.lazy_sample` on
+sampled batches), ``estimate`` = :func:`~cosim.network._kernels.estimate_lazy` (resolve and
+estimate in one call); the numpy reference resolves pair by pair (``Radio._resolve``) and
+finds the sampled batch's pairs with a k-d tree, with the same draws and results.
 
 Tracking:
 
@@ -433,6 +482,7 @@ class Radio:
     def metrics(self) -> dict[str, Any]:
         """JSON-ready radio metrics (see :mod:`cosim.network.metrics`)."""
         d = self.stats.to_dict()
+        d["reception"] = self.params.reception
         d["batches"] = int(self.batches)
         d["neighbour_rebuilds"] = int(self.rebuilds)
         return d
