@@ -21,10 +21,27 @@ def test_pose_kernel_equals_lane_table_pose(ring_net):
     veh_len = np.empty(m)
     veh_len[rows] = length
     k.pose_into(rows, lanes.astype(np.int64), pos, veh_len, table.key, table.px, table.py,
-                table.seg_cos, table.seg_sin, table.seg_heading, table.seg_curvature, table.shape_scale, *out)
+                table.seg_cos, table.seg_sin, table.seg_heading, table.seg_curvature, table.shape_scale, *out,
+                np.full(m, -1, np.int64), np.full(m, -1, np.int64))
     ref = table.pose(lanes, pos, length)
     for got, want in zip(out, ref):
         np.testing.assert_allclose(got[rows], want, rtol=1e-12, atol=1e-9)
+    # segment hints (right, one segment behind, wrong, out of range) change nothing
+    for hint in (0, 1, 7, -5, table.key.size + 3):
+        hf = np.full(m, 0, np.int64)
+        hb = np.full(m, 0, np.int64)
+        k.pose_into(rows, lanes.astype(np.int64), pos, veh_len, table.key, table.px, table.py,
+                    table.seg_cos, table.seg_sin, table.seg_heading, table.seg_curvature,
+                    table.shape_scale, *out, hf, hb)  # hints found without any
+        got1 = [o.copy() for o in out]
+        hf2 = np.clip(hf - (hint % 3 if hint >= 0 else hint), -1, None)
+        hb2 = np.clip(hb + hint, -1, None)
+        k.pose_into(rows, lanes.astype(np.int64), pos, veh_len, table.key, table.px, table.py,
+                    table.seg_cos, table.seg_sin, table.seg_heading, table.seg_curvature,
+                    table.shape_scale, *out, hf2, hb2)
+        for a, b in zip(got1, out):
+            np.testing.assert_array_equal(a, b)
+        np.testing.assert_array_equal(hf2, hf)
 
 
 def test_pull_update_leaders_gaps_and_lane_changes():

@@ -20,26 +20,43 @@ _BIG = 1.0e7  # m, as cosim.sumo_bridge.geometry._BIG (lane key offset)
 
 
 @njit(cache=True)
-def _point(lane, pos, key, px, py, seg_cos, seg_sin, shape_scale):
+def _point(lane, pos, key, px, py, seg_cos, seg_sin, shape_scale, hint):
+    """x, y on the lane's polyline and the segment index; ``hint`` is a segment to try first
+    (the vehicle's segment of the last step: usually the same or the next one, which spares
+    the binary search and its cache misses); -1 for none."""
     k = lane * _BIG + max(pos, 0.0) * shape_scale[lane]
-    j = np.searchsorted(key, k, side="right") - 1
+    p = key.size
+    j = -1
+    if 0 <= hint < p and key[hint] <= k:
+        if hint + 1 == p or k < key[hint + 1]:
+            j = hint
+        elif hint + 2 == p or (hint + 2 < p and k < key[hint + 2]):
+            j = hint + 1
+    if j < 0:
+        j = np.searchsorted(key, k, side="right") - 1
     d = k - key[j]
     return px[j] + d * seg_cos[j], py[j] + d * seg_sin[j], j
 
 
 @njit(cache=True)
 def pose_into(rows, lanes, pos, length, key, px, py, seg_cos, seg_sin, seg_heading,
-              seg_curvature, shape_scale, x, y, heading, curvature):
+              seg_curvature, shape_scale, x, y, heading, curvature, hint_f, hint_b):
     """Front-bumper x, y (m), body heading (rad) and lane curvature (1/m) of vehicles on
     ``lanes`` at lane positions ``pos``, written to row ``rows[i]`` of the (n,) outputs.
-    Same rule as :meth:`LaneTable.pose` (chord from the rear point ``length`` behind)."""
+    Same rule as :meth:`LaneTable.pose` (chord from the rear point ``length`` behind).
+    ``hint_f``, ``hint_b`` (n,) int64: per row, the segments of the front and rear points found
+    last time (-1: none), updated in place; they change only the speed, not the result."""
     for i in range(rows.size):
         r = rows[i]
-        xf, yf, j = _point(lanes[i], pos[i], key, px, py, seg_cos, seg_sin, shape_scale)
+        xf, yf, j = _point(lanes[i], pos[i], key, px, py, seg_cos, seg_sin, shape_scale,
+                           hint_f[r])
+        hint_f[r] = j
         ln = length[r]
         h = seg_heading[j]
         if ln > 0.0:
-            xb, yb, _ = _point(lanes[i], pos[i] - ln, key, px, py, seg_cos, seg_sin, shape_scale)
+            xb, yb, jb = _point(lanes[i], pos[i] - ln, key, px, py, seg_cos, seg_sin,
+                                shape_scale, hint_b[r])
+            hint_b[r] = jb
             dx = xf - xb
             dy = yf - yb
             if math.hypot(dx, dy) >= 0.5:

@@ -163,6 +163,7 @@ class SumoBridge:
         self._lane_edge = np.array([edge_code[e] for e in self.lanes.edge], np.int64)
         self._index_in_edge = np.asarray(self.lanes.index_in_edge, np.int64)
         self._no_speed = np.zeros(0)
+        self._seg_hint = np.full((2, n), -1, np.int64)  # pose: last segment of front and rear
         self.need_pose = True  # the engine turns the pose off when nothing uses it
         self.override_rows: set[int] = set()  # rows scripted in cfm mode (speed mode 32)
         self._sent = np.full(n, np.nan)  # last speed commanded per row
@@ -399,7 +400,7 @@ class SumoBridge:
             L = self.lanes
             _k.pose_into(rows, st.lane[rows], pos, self._length, L.key, L.px, L.py, L.seg_cos,
                          L.seg_sin, L.seg_heading, L.seg_curvature, L.shape_scale, st.x, st.y,
-                         st.heading, st.curvature)
+                         st.heading, st.curvature, self._seg_hint[0], self._seg_hint[1])
         return st
 
     def push(self, speed: np.ndarray, accel: np.ndarray | None = None) -> None:

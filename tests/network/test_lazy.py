@@ -194,7 +194,7 @@ def test_same_seed_same_results_whatever_the_query_order():
                 radio.estimate(hosts[::-1], targets[::-1], (k + 1) * 0.1)
         return radio, radio.estimate(hosts, targets, 4.0)
 
-    (a, ea), (b, eb), (c, ec) = run(5, True), run(5, False), run(6, True)
+    (a, ea), (b, eb), (c, _) = run(5, True), run(5, False), run(6, True)
     assert np.array_equal(ea.valid, eb.valid)
     np.testing.assert_array_equal(ea.x, eb.x)
     assert np.array_equal(a._rx[hosts, targets], b._rx[hosts, targets])
