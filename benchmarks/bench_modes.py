@@ -4,8 +4,8 @@
         [--modes cfm,dil,dil+radio,dil+camp] [--set driver.distracted_fraction=0.0]
 
 Plain SUMO: the same network, the same 150 vTypes (SUMO's IDM with each driver's parameters) and
-the same evenly spaced fleet, stepped with libsumo.simulationStep() and nothing else (set-up not
-timed). Each cosim mode runs the full engine (cosim.run) for the same simulated time. Runs are
+the same evenly spaced fleet, stepped with libsumo.simulationStep() and nothing else but the
+route extension every 10 s that keeps the fleet on the ring (set-up not timed). Each cosim mode runs the full engine (cosim.run) for the same simulated time. Runs are
 interleaved and repeated; the table shows the median wall time and its ratio to plain SUMO's.
 These machines are shared and noisy: only the ratios mean something.
 """
@@ -30,9 +30,12 @@ def plain_sumo(sc) -> float:
         try:
             b.insert_fleet_evenly(sc.fleet.depart_speed)
             step = b.api.simulationStep
+            extend_every = int(round(10.0 / sc.step_length))
             t0 = time.perf_counter()
-            for _ in range(n_steps):
+            for k in range(n_steps):
                 step()
+                if k % extend_every == 0:  # the routes cosim keeps extending (negligible cost)
+                    b._extend_routes()
             return time.perf_counter() - t0
         finally:
             b.close()

@@ -479,21 +479,27 @@ class SumoBridge:
         return out
 
     def _extend_routes(self) -> None:
-        """Keep every vehicle circulating: extend routes that are close to their end."""
+        """Keep every vehicle circulating: extend routes that are close to their end.
+
+        SUMO keeps the edges already driven when a route is replaced (``setRoute`` is given the
+        rest of the route from the current edge; ``getRouteIndex`` keeps counting from the
+        original start), so cosim's copy of a route is SUMO's whole route: the driven part, the
+        rest and the extension.
+        """
         get_idx = self.v.getRouteIndex
+        keep = max(4, self.route_edges // 3)
         for row in np.flatnonzero(self.state.active):
             vid = self.ids[row]
             route = self._routes[row]
             idx = get_idx(vid)
-            if idx < 0 or len(route) - idx > max(4, self.route_edges // 3):
+            if idx < 0 or len(route) - idx > keep:
                 continue
             ext = self._random_route(route[-1])[1:]
             if not ext:
                 continue
-            new = route[idx:] + ext
             try:
-                self.v.setRoute(vid, new)
-                self._routes[row] = new
+                self.v.setRoute(vid, route[idx:] + ext)
+                self._routes[row] = route + ext
             except self.api.TraCIException:
                 pass
 

@@ -56,6 +56,28 @@ def test_bulk_state_equals_sumo_getters(ring_net, bridge_factory):
         assert np.all(np.abs(st.curvature[rows] - 1 / 318.3) < 0.1 / 318.3)
 
 
+def test_routes_are_extended_once_per_need_and_match_sumo(ring_net, bridge_factory):
+    # short routes (8 edges of 500 m), so that every vehicle needs several extensions
+    b = bridge_factory(ring_net, 6, route_edges=8)
+    b.insert_fleet_evenly(speed=10.0)
+    extensions = 0  # SUMO route objects: one per insertion and per extension
+    for _ in range(6000):  # 600 s at 0.1 s
+        b.step()
+        b.pull()
+        n_routes = len(b.api.route.getIDList())
+        extensions = max(extensions, n_routes)
+    ids = [b.ids[r] for r in range(6)]
+    assert len(b.v.getIDList()) == 6  # nobody reached the end of its route
+    for r, vid in enumerate(ids):
+        # cosim's copy is SUMO's whole route (SUMO keeps the driven edges) ...
+        assert list(b.v.getRoute(vid)) == b._routes[r]
+        # ... so a route is extended only when it is close to its end
+        assert len(b._routes[r]) - b.v.getRouteIndex(vid) > 1
+    # each vehicle drove 12-13 edges of 500 m: one extension of 7 edges each (or two), not one
+    # every 10 s once close to the end (the old bug: ~30 each, and SUMO slowing down)
+    assert 6 <= extensions - 6 <= 6 * 2
+
+
 def _ring_scripted_crash(b, lead_speed=5.0, follow_speed=20.0):
     """Rows 0 (follower) and 1 (leader) on lane e0_0, 30 m apart; others far away."""
     lane0 = b.lane_index["e0_0"]
