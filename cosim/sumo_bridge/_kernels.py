@@ -5,8 +5,8 @@ position, the leader of each lane's front-most vehicle - and derives the rest of
 from them: lane changes, acceleration, the in-lane leaders and gaps, the leader speeds and the
 pose (x, y, heading, curvature) from the lane shapes. Done in numpy that derivation is ~40 small
 array expressions (~1 us of call overhead each at 150 vehicles; the pose alone was ~90 us per
-step); here it is one loop over the vehicles. :func:`pose_reference` /
-:meth:`cosim.sumo_bridge.geometry.LaneTable.pose` is the numpy reference the tests compare with.
+step); here it is one loop over the vehicles. :meth:`cosim.sumo_bridge.geometry.LaneTable.pose`
+is the numpy reference the tests compare the pose with.
 """
 
 from __future__ import annotations
@@ -130,11 +130,6 @@ def pull_update(rows, nonempty, counts, pos, speed_read, read_speed, front_leade
             leader_speed[r] = np.nan
         start = end + 1
     return m
-
-
-def pose_reference(table, lanes: np.ndarray, pos: np.ndarray, length: np.ndarray):
-    """The numpy reference of :func:`pose_into` (``LaneTable.pose``)."""
-    return table.pose(lanes, pos, length)
 
 
 @njit(cache=True)

@@ -162,7 +162,7 @@ class SumoBridge:
         edge_code = {e: i for i, e in enumerate(dict.fromkeys(self.lanes.edge))}
         self._lane_edge = np.array([edge_code[e] for e in self.lanes.edge], np.int64)
         self._index_in_edge = np.asarray(self.lanes.index_in_edge, np.int64)
-        self._no_speed = np.zeros(0)
+        self._empty = np.zeros(0)  # stands in for an array a kernel does not read
         self._seg_hint = np.full((2, n), -1, np.int64)  # pose: last segment of front and rear
         self.need_pose = True  # the engine turns the pose off when nothing uses it
         self.override_rows: set[int] = set()  # rows scripted in cfm mode (speed mode 32)
@@ -374,7 +374,7 @@ class SumoBridge:
         rows = np.fromiter(map(self.row_of.__getitem__, all_ids), np.int64, m)
         pos = np.fromiter(map(self._get_pos, all_ids), float, m)
         speed = (np.fromiter(map(self._get_speed, all_ids), float, m) if not self.override
-                 else self._no_speed)
+                 else self._empty)
         # leaders: the next vehicle in the same lane; the lane's front-most asks SUMO
         k = len(fronts)
         f_leader = np.empty(k, np.int64)
@@ -412,7 +412,7 @@ class SumoBridge:
         st = self.state
         speed = np.asarray(speed, np.float64)
         hold = accel is not None
-        acc = accel if hold else self._no_speed
+        acc = accel if hold else self._empty
         # SUMO keeps a commanded speed until the next command: send only what changed
         act, val = _k.push_select(speed, acc, hold, st.active, st.pending, st.wrecked,
                                   self._sent, self._fresh, st.speed)
