@@ -6,7 +6,9 @@ Wraps the engine's and the bridge's stage methods with timers (the wrappers cost
 call) and prints microseconds per step for each, next to the whole run's microseconds per step.
 The first call of each stage (numba's start-up and kernel cache loads, ~0.5 s a process) is
 reported apart.
-Plain SUMO's step is measured in the same invocation for the ratio.
+Plain SUMO's step is measured in the same invocation for the ratio. In dil mode the engine runs
+its fused kernel (read -> dil_step -> send); ``--staged`` times the stages one by one instead
+(pull, driver.step, dynamics.step, push; bridge.read and send are then inside pull and push).
 """
 
 from __future__ import annotations
@@ -25,6 +27,8 @@ def main() -> None:
     ap.add_argument("--mode", default="dil", help="cfm, dil, dil+radio, dil+camp, ...")
     ap.add_argument("--duration", type=float, default=300.0)
     ap.add_argument("--set", action="append", default=[], metavar="KEY=VALUE")
+    ap.add_argument("--staged", action="store_true",
+                    help="dil: run the stages one by one (not the fused dil_step kernel)")
     args = ap.parse_args()
     sc = cosim_scenario(args.mode, args.duration, args.set)
     n_steps = int(round(sc.duration / sc.step_length))
@@ -52,11 +56,17 @@ def main() -> None:
 
     b = eng.bridge
     wrap(b, "step", "SUMO step + collisions")
+    if args.staged:
+        eng.fused = False
     wrap(b, "pull", "bridge.pull")
     wrap(b, "push", "bridge.push")
+    wrap(b, "read", "bridge.read (libsumo getters)")
+    wrap(b, "send", "bridge.send (libsumo setSpeed)")
+    wrap(b, "pose", "bridge.pose")
     if eng.sc.mode == "dil":
         wrap(eng.driver, "step", "driver.step")
         wrap(eng, "_dyn_step", "dynamics.step")
+        wrap(eng, "_dil_step", "fused dil_step kernel")
     wrap(eng, "_observe", "observe (stats, radio truth, FCW)")
     if eng.radio is not None:
         wrap(eng.radio, "_batch", "radio batch (in env.step)")

@@ -24,6 +24,8 @@ import pandas as pd
 import simpy
 
 from cosim import __version__
+from cosim.driver._kernels import stamp_where
+from cosim.engine_kernel import dil_step, observe_prep
 from cosim.driver.population import CLASSES, Population, sample_population
 from cosim.dynamics import yaw_rate
 from cosim.fcw import host_alerts, rear_range
@@ -155,6 +157,7 @@ class Engine:
         # hardest braking in that window, not only at the instant of contact
         self._acc_lag = max(1, int(round(3.0 / sc.step_length)))
         self._acc_ring = np.zeros((self._acc_lag, n))
+        self._on = np.zeros(n, bool)  # rows on the road this step (observe_prep)
 
     def _init_dil(self) -> None:
         from cosim import dynamics
@@ -175,6 +178,16 @@ class Engine:
         self.distraction_window = float(sc.driver.reaction_time) + 2.5
         self._dyn_step = dynamics.step
         self._dyn_reset = dynamics.reset
+        # the fused step (cosim.engine_kernel): every array it updates, in its argument order
+        d = self.dyn
+        self._present = np.zeros(self.pop.n, bool)  # scratch: a leader is reported
+        self._fused_tail = (
+            self.bridge.fused_args()
+            + (self._present,) + self.driver.kernel_args() + (self.last_distracted,)
+            + (d.speed, d.accel, d.gear, d.rpm)
+            + dynamics.kernel_args(vp, sc.step_length, self.pop.n))
+        self.fused = True  # False: the staged path (driver.step, dynamics.step, bridge.push)
+        self._dil_step = dil_step
 
     # ------------------------------------------------------------------ set-up
     def driver_types(self) -> list[DriverType]:
@@ -298,10 +311,13 @@ class Engine:
             while env.peek() <= t:  # SimPy events due by now (radio, distraction, ...)
                 env.step()
             sampled = every == 1 or k % every == 0
-            if sampled:
-                pull()
-            if dil or self.scripts:
-                drive()
+            if dil and self.fused and not self.scripts:
+                self._drive_fused()
+            else:
+                if sampled:
+                    pull()
+                if dil or self.scripts:
+                    drive()
             if sampled:
                 observe(k)
             if tracing:
@@ -389,11 +405,11 @@ class Engine:
         """Radio truth, FCW, warnings and the streaming statistics of this step."""
         st = self.bridge.state
         v, a = self._own_motion()
-        on = st.active & ~st.wrecked
+        on = self._on
+        observe_prep(st.active, st.wrecked, on, a, self._acc_ring[k % self._acc_lag])
         warm = self.t >= self.sc.output.warmup  # the distributions start after the warm-up
         if self.smooth is not None and warm:
             self.smooth.add(a, on, self._cls64)
-        self._acc_ring[k % self._acc_lag] = a
         sample = k % self._thw_every == 0
         if not (sample or self.fcw_on or self.warnings.n_open):
             return  # nothing below needs this step
@@ -449,13 +465,26 @@ class Engine:
         dyn = self.dyn
         pedal = self.driver.step(self.t, dyn.speed, dyn.accel, st.gap, st.leader_speed,
                                  st.leader >= 0)
-        np.copyto(self.last_distracted, self.t, where=self.driver.distracted)
+        stamp_where(self.last_distracted, self.t, self.driver.distracted)
         self._dyn_step(dyn, pedal, self.sc.step_length, self.sc.vehicle, out=dyn)
         if self.scripts:
             self._apply_scripts()
         # wrecks and drivers off the road stand still (push zeroes their speed and acceleration);
         # a vehicle waiting for SUMO's insertion keeps the speed it is inserted with
         self.bridge.push(dyn.speed, dyn.accel)
+
+    def _drive_fused(self) -> None:
+        """:meth:`SumoBridge.pull` then :meth:`_drive` with the compiled stages in one call
+        (:func:`cosim.engine_kernel.dil_step`); the same results, bit for bit."""
+        b = self.bridge
+        rows, lanes, counts, pos, _, f_leader, f_gap, dt = b.read()
+        t = self.t
+        self.driver.prepare(t)
+        act, val = self._dil_step(rows, lanes, counts, pos, f_leader, f_gap, t, dt,
+                                  *self._fused_tail)
+        b.send(act, val)
+        if b.need_pose:
+            b.pose(rows, pos)
 
     def _reset_rows(self, rows: np.ndarray, speed: np.ndarray | None = None) -> None:
         """Fresh driver, vehicle, radio and FCW state for drivers re-inserted after a crash."""

@@ -98,3 +98,21 @@ def test_push_select_sends_changes_and_holds_rows_off_the_road():
     k.push_select(speed2, acc2, False, np.ones(2, bool), np.zeros(2, bool), np.array([False, True]),
                   np.zeros(2), np.zeros(2, bool), np.zeros(2))
     np.testing.assert_array_equal(speed2, [3.0, 4.0])
+
+
+def test_parse_rows_reads_cosim_vehicle_ids():
+    ids = ["d7", "d12.3", "d0", "d149.12", "d5"]
+    out = np.full(8, -9, np.int64)
+    assert k.parse_rows(np.frombuffer("".join(ids).encode(), np.uint8), out) == 5
+    np.testing.assert_array_equal(out[:5], [7, 12, 0, 149, 5])
+    # other formats and a too-short buffer: -1 (the bridge then looks the ids up one by one)
+    assert k.parse_rows(np.frombuffer(b"d1veh2", np.uint8), out) == -1
+    assert k.parse_rows(np.frombuffer(b"d1d2d3", np.uint8), np.empty(2, np.int64)) == -1
+    assert k.parse_rows(np.frombuffer(b"", np.uint8), out) == 0
+
+
+def test_any_true():
+    a = np.zeros(300, bool)
+    assert not k.any_true(a)
+    a[299] = True
+    assert k.any_true(a)

@@ -368,3 +368,12 @@ def driver_alert(rows, t, b, f, out):
             out[k] = i
             k += 1
     return k
+
+
+@numba.njit(cache=True)
+def stamp_where(out, t, mask):
+    """``out[mask] = t`` in place (the engine's "last time eyes were off the road"; numpy's
+    ``copyto(..., where=)`` costs ~5 us a step inside a run, this ~0.5)."""
+    for r in range(mask.size):
+        if mask[r]:
+            out[r] = t

@@ -274,6 +274,19 @@ class DriverModel(_DriverBase):
         self._args = (f, i8, b, idx, par, self._table)
 
     # ------------------------------------------------------------------ API
+    def prepare(self, t: float) -> None:
+        """What :meth:`step` does in Python before its kernel: distraction episodes due by
+        ``t`` start or end. A caller running :func:`cosim.driver._kernels.driver_step` itself
+        (the engine's fused step) calls this first."""
+        att = self._attention
+        if not t < att.next_end:
+            att.update(t)
+
+    def kernel_args(self) -> tuple:
+        """The state matrices and constants :func:`cosim.driver._kernels.driver_step` takes
+        after its inputs: ``(f, i8, b, idx, par, table)`` (updated in place)."""
+        return self._args
+
     def alert(self, rows: np.ndarray, t: float) -> None:
         """FCW alert at time ``t`` (s) for the drivers ``rows`` (int indices or (n,) bool mask).
 
@@ -346,9 +359,7 @@ class DriverModel(_DriverBase):
         pedal : (n,) float
             The model's ``pedal`` array (do not modify; copy to keep).
         """
-        att = self._attention
-        if not t < att.next_end:
-            att.update(t)
+        self.prepare(t)
         try:
             ok = (speed.dtype is _F8 and accel.dtype is _F8 and gap.dtype is _F8
                   and leader_speed.dtype is _F8 and leader_present.dtype is _B1)

@@ -285,6 +285,23 @@ def _road(params: VehicleParams, grade, n: int) -> np.ndarray:
     return road
 
 
+def kernel_args(params: VehicleParams, dt: float, n: int) -> tuple:
+    """What :func:`step` passes :func:`cosim.dynamics._kernels.step_kernel` after the state
+    and the pedal, for ``n`` vehicles on level road and the default sub-steps:
+    ``(h, substeps, road, gtab, ttab, btab, coef, work)`` (for callers that run the kernel
+    themselves, such as the engine's fused step)."""
+    if not dt > 0:
+        raise ValueError(f"dt = {dt!r} is invalid: must be > 0 s")
+    try:
+        kt = params._tables.kernel
+    except AttributeError:
+        kt = _kernel_tables(params)
+    substeps = kt.substeps if dt == 0.1 else max(1, math.ceil(dt / kt.max_substep - 1e-9))
+    if kt.work.shape[1] < n:
+        kt.work = np.empty((5, 2 * n))
+    return (dt / substeps, substeps, kt.level, kt.gtab, kt.ttab, kt.btab, kt.coef, kt.work)
+
+
 def step(
     state: DynamicsState,
     pedal,

@@ -28,6 +28,8 @@ import numpy as np
 from cosim.metrics import _kernels as _k
 from cosim.metrics.histogram import CLASSES, ClassHistogram
 
+_F8, _B1, _I8 = np.dtype(np.float64), np.dtype(np.bool_), np.dtype(np.int64)
+
 
 class Smoothness:
     """Acceleration / jerk statistics of ``n`` rows stepped every ``dt`` s.
@@ -74,13 +76,16 @@ class Smoothness:
         ``cls`` (n,) int class codes."""
         if not self._numba:
             return self.add_reference(accel, on, cls)
-        codes = cls if (isinstance(cls, np.ndarray) and cls.dtype == np.int64) \
-            else np.asarray(cls, dtype=np.int64)
+        if not (type(accel) is np.ndarray and accel.dtype == _F8 and accel.flags.c_contiguous
+                and type(on) is np.ndarray and on.dtype == _B1 and on.flags.c_contiguous
+                and type(cls) is np.ndarray and cls.dtype == _I8 and cls.flags.c_contiguous):
+            accel = np.ascontiguousarray(accel, dtype=np.float64)
+            on = np.ascontiguousarray(on, bool)
+            cls = np.ascontiguousarray(cls, dtype=np.int64)
         acc_h = self.accel
         jerk_h = self.jerk
         if _k.smoothness_add_kernel(
-                np.ascontiguousarray(accel, dtype=np.float64), np.ascontiguousarray(on, bool),
-                np.ascontiguousarray(codes), self.prev, self.dt, acc_h._c, acc_h.lo, acc_h.width,
+                accel, on, cls, self.prev, self.dt, acc_h._c, acc_h.lo, acc_h.width,
                 jerk_h._c, jerk_h.lo, jerk_h.width, self._blk_a2, self._blk_j2, self.n_a,
                 self.n_j) < 0:
             raise ValueError(f"class codes must be in 0..{len(CLASSES) - 1}")

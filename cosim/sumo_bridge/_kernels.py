@@ -68,6 +68,50 @@ def pose_into(rows, lanes, pos, length, key, px, py, seg_cos, seg_sin, seg_headi
 
 
 @njit(cache=True)
+def parse_rows(buf, out):
+    """Rows of the vehicles whose SUMO ids are concatenated in ``buf`` (uint8 ASCII).
+
+    cosim names driver ``r``'s vehicle ``d<r>`` and its re-insertions ``d<r>.<g>``, so in the
+    concatenation each ``d`` starts an id and the digits after it up to a ``.`` or the next
+    ``d`` are the row. Writes the rows in order into ``out`` and returns how many; -1 when a
+    byte is not part of that format or ``out`` is too short. (Parsing the joined ids costs ~2.5 us for 150
+    vehicles; a dict lookup per id ~6-12 us, as SUMO's ids come back as fresh strings to hash.)
+    """
+    c = -1
+    r = 0
+    in_row = False
+    for i in range(buf.size):
+        ch = buf[i]
+        if ch == 100:  # 'd': a new id
+            if c >= 0:
+                out[c] = r
+            c += 1
+            if c >= out.size:
+                return -1
+            r = 0
+            in_row = True
+        elif 48 <= ch <= 57:
+            if in_row:
+                r = r * 10 + (ch - 48)
+        elif ch == 46 and c >= 0:  # '.': the generation follows
+            in_row = False
+        else:
+            return -1
+    if c >= 0:
+        out[c] = r
+    return c + 1
+
+
+@njit(cache=True)
+def any_true(a):
+    """``a.any()`` for a bool array (numpy's reduction costs ~2-10 us at this size)."""
+    for i in range(a.size):
+        if a[i]:
+            return True
+    return False
+
+
+@njit(cache=True)
 def pull_update(rows, nonempty, counts, pos, speed_read, read_speed, front_leader, front_gap,
                 t, dt, lane_edge, index_in_edge, veh_length, min_gap,
                 pending, active, lane, last_lane_change, st_pos, speed, accel, prev_speed,

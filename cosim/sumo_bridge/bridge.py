@@ -163,6 +163,7 @@ class SumoBridge:
         self._lane_edge = np.array([edge_code[e] for e in self.lanes.edge], np.int64)
         self._index_in_edge = np.asarray(self.lanes.index_in_edge, np.int64)
         self._empty = np.zeros(0)  # stands in for an array a kernel does not read
+        self._rows_buf = np.empty(n, np.int64)  # rows of the vehicles pull() found, lane by lane
         self._seg_hint = np.full((2, n), -1, np.int64)  # pose: last segment of front and rear
         self.need_pose = True  # the engine turns the pose off when nothing uses it
         self.override_rows: set[int] = set()  # rows scripted in cfm mode (speed mode 32)
@@ -351,13 +352,15 @@ class SumoBridge:
         raw = getattr(getattr(self.api, "_libsumo", None), f"vehicle_{name}", None)
         return raw if raw is not None else getattr(self.v, name)
 
-    def pull(self) -> FleetState:
-        """Read every vehicle's state into :attr:`state` (one pass of bulk getters).
+    def read(self):
+        """One pull's readings from SUMO: ``(rows, lanes, counts, pos, speed, front_leader,
+        front_gap, dt)``, in the argument order of :func:`_kernels.pull_update`.
 
-        The acceleration is the speed difference since the last read over the time since it
-        (over one step exact for SUMO's Euler update).
+        ``rows`` and ``pos`` are lane by lane, back to front; ``lanes`` and ``counts`` the
+        occupied lanes and how many vehicles each holds; ``speed`` SUMO's speeds (cfm) or an
+        empty array (dil: the engine's speeds stand); the front-most vehicle of each lane's
+        leader and gap; ``dt`` the time since the last read (s).
         """
-        st = self.state
         get_ids = self._get_lane_ids
         all_ids: list[str] = []
         nonempty: list[int] = []
@@ -371,7 +374,9 @@ class SumoBridge:
                 counts.append(len(ids))
                 fronts.append(ids[-1])
         m = len(all_ids)
-        rows = np.fromiter(map(self.row_of.__getitem__, all_ids), np.int64, m)
+        rows = self._rows_buf[:m]
+        if _k.parse_rows(np.frombuffer("".join(all_ids).encode(), np.uint8), rows) != m:
+            rows = np.fromiter(map(self.row_of.__getitem__, all_ids), np.int64, m)
         pos = np.fromiter(map(self._get_pos, all_ids), float, m)
         speed = (np.fromiter(map(self._get_speed, all_ids), float, m) if not self.override
                  else self._empty)
@@ -390,18 +395,49 @@ class SumoBridge:
         # acceleration since the last read
         dt = max(self.dt, self.t - self._last_pull_t)
         self._last_pull_t = self.t
-        lanes_nz = np.array(nonempty, np.int64)
-        _k.pull_update(rows, lanes_nz, np.array(counts, np.int64), pos, speed,
-                       not self.override, f_leader, f_gap, self.t, dt, self._lane_edge,
-                       self._index_in_edge, self._length, self._min_gap, st.pending, st.active,
-                       st.lane, st.last_lane_change, st.pos, st.speed, st.accel,
-                       self._prev_speed, st.leader, st.gap, st.leader_speed)
+        return (rows, np.array(nonempty, np.int64), np.array(counts, np.int64), pos, speed,
+                f_leader, f_gap, dt)
+
+    def pull(self) -> FleetState:
+        """Read every vehicle's state into :attr:`state` (one pass of bulk getters).
+
+        The acceleration is the speed difference since the last read over the time since it
+        (over one step exact for SUMO's Euler update).
+        """
+        st = self.state
+        rows, lanes, counts, pos, speed, f_leader, f_gap, dt = self.read()
+        _k.pull_update(rows, lanes, counts, pos, speed, not self.override, f_leader, f_gap,
+                       self.t, dt, self._lane_edge, self._index_in_edge, self._length,
+                       self._min_gap, st.pending, st.active, st.lane, st.last_lane_change,
+                       st.pos, st.speed, st.accel, self._prev_speed, st.leader, st.gap,
+                       st.leader_speed)
         if self.need_pose:  # x, y, heading, curvature: only the radio uses them
-            L = self.lanes
-            _k.pose_into(rows, st.lane[rows], pos, self._length, L.key, L.px, L.py, L.seg_cos,
-                         L.seg_sin, L.seg_heading, L.seg_curvature, L.shape_scale, st.x, st.y,
-                         st.heading, st.curvature, self._seg_hint[0], self._seg_hint[1])
+            self.pose(rows, pos)
         return st
+
+    def pose(self, rows: np.ndarray, pos: np.ndarray) -> None:
+        """x, y, heading and curvature of ``rows`` at lane positions ``pos`` on their lanes
+        (``state.lane``, as updated from the same readings) into :attr:`state`."""
+        st = self.state
+        L = self.lanes
+        _k.pose_into(rows, st.lane[rows], pos, self._length, L.key, L.px, L.py, L.seg_cos,
+                     L.seg_sin, L.seg_heading, L.seg_curvature, L.shape_scale, st.x, st.y,
+                     st.heading, st.curvature, self._seg_hint[0], self._seg_hint[1])
+
+    def fused_args(self) -> tuple:
+        """The bridge's arrays in :func:`cosim.engine_kernel.dil_step`'s order (after the
+        readings, the time and dt): static lane and vehicle tables, the fleet state and the
+        push bookkeeping, all updated in place by the kernel."""
+        st = self.state
+        return (self._lane_edge, self._index_in_edge, self._length, self._min_gap, st.pending,
+                st.active, st.wrecked, st.lane, st.last_lane_change, st.pos, st.speed,
+                st.accel, self._prev_speed, st.leader, st.gap, st.leader_speed, self._sent,
+                self._fresh)
+
+    def send(self, rows: np.ndarray, speed: np.ndarray) -> None:
+        """``setSpeed`` for ``rows`` (int64) with ``speed`` (m/s), as chosen by push_select."""
+        ids = self.ids
+        list(map(self._set_speed, map(ids.__getitem__, rows.tolist()), speed.tolist()))
 
     def push(self, speed: np.ndarray, accel: np.ndarray | None = None) -> None:
         """Command the speed (m/s) of every active, overridden vehicle for the next step.
@@ -416,8 +452,7 @@ class SumoBridge:
         # SUMO keeps a commanded speed until the next command: send only what changed
         act, val = _k.push_select(speed, acc, hold, st.active, st.pending, st.wrecked,
                                   self._sent, self._fresh, st.speed)
-        ids = self.ids
-        list(map(self._set_speed, map(ids.__getitem__, act.tolist()), val.tolist()))
+        self.send(act, val)
 
     def command(self, row: int, speed: float) -> None:
         """Command one vehicle's speed (a scripted vehicle in cfm mode)."""
@@ -448,7 +483,7 @@ class SumoBridge:
             if a is None or b is None:
                 continue
             out.append(Collision(self.t, a, b, c.colliderSpeed, c.victimSpeed, c.lane, c.pos, c.type))
-        if st.pending.any():
+        if _k.any_true(st.pending):
             # an insertion SUMO gave up on (e.g. "slow lane ahead"): the driver waits again
             known = set(self.sim.getPendingVehicles()) | set(self.v.getIDList())
             for row in np.flatnonzero(st.pending):
