@@ -72,7 +72,10 @@ def main() -> None:
         wrap(eng.radio, "_batch", "radio batch (in env.step)")
         wrap(eng.radio, "set_truth", "radio.set_truth")
         wrap(eng.radio, "estimate", "radio.estimate")
+    if args.staged:
+        eng.fused = False
     if eng.fcw_on:
+        wrap(eng, "_fcw_step_fused", "fused FCW step (all of it)")
         wrap(eng, "fcw_eval", "fcw algorithm")
         wrap(eng.episodes, "update", "warning episodes")
         wrap(eng.driver, "alert", "driver.alert")

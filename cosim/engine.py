@@ -25,7 +25,7 @@ import simpy
 
 from cosim import __version__
 from cosim.driver._kernels import stamp_where
-from cosim.engine_kernel import dil_step, observe_prep
+from cosim.engine_kernel import dil_step, fcw_finish, fcw_prepare, observe_prep
 from cosim.driver.population import CLASSES, Population, sample_population
 from cosim.dynamics import yaw_rate
 from cosim.fcw import host_alerts, rear_range
@@ -120,6 +120,9 @@ class Engine:
         self.t = 0.0
         self.steps_done = 0
         self.crash_rows: list[dict[str, Any]] = []
+        # the fused kernels of cosim.engine_kernel (dil step, FCW step); False: the staged
+        # path, kernel by kernel (the same results; the tests compare the two)
+        self.fused = True
         if scenario.mode == "dil":
             self._init_dil()
         self._init_observers()
@@ -141,7 +144,21 @@ class Engine:
             self.fcw_eval = fcw.evaluator(sc.fcw)
             self.episodes = fcw.AlertEpisodes(n, sc.fcw.holdoff)
             self._fcw_every = max(1, int(round(sc.fcw.period / sc.step_length)))
+        # the fused FCW step (cosim.engine_kernel) needs the lazy compiled radio; the
+        # algorithm is its compiled twin when it has one, else the evaluator (numpy)
+        self._fcw_fused = None
+        if self.fcw_on and self.radio.estimate_kernel_args() is not None:
+            g = getattr(self.fcw_eval, "bound", None)
+            self._fcw_fused = (getattr(g, "kernel", None), getattr(g, "scalars", ()))
+        self._fcw_min_speed = float(sc.fcw.min_speed)
         self._alert_drivers = sc.mode == "dil" and sc.fcw.driver_response
+        # the driver model's bool and float state matrices, which the fused FCW step's alert
+        # writes (empty stand-ins when no driver responds)
+        if self._alert_drivers:
+            f, _, b, *_ = self.driver.kernel_args()
+            self._alert_bf = (b, f)
+        else:
+            self._alert_bf = (np.zeros((1, 0), bool), np.zeros((1, 0)))
         from cosim.metrics.smoothness import Smoothness
 
         self.smooth = Smoothness(n, sc.step_length) if self.needs_state_every_step else None
@@ -186,7 +203,6 @@ class Engine:
             + (self._present,) + self.driver.kernel_args() + (self.last_distracted,)
             + (d.speed, d.accel, d.gear, d.rpm)
             + dynamics.kernel_args(vp, sc.step_length, self.pop.n))
-        self.fused = True  # False: the staged path (driver.step, dynamics.step, bridge.push)
         self._dil_step = dil_step
 
     # ------------------------------------------------------------------ set-up
@@ -427,6 +443,8 @@ class Engine:
                              on)
         if k % self._fcw_every:
             return
+        if self._fcw_fused is not None and self.fused:
+            return self._fcw_step_fused(k, v, a, on, thw, ttc_true)
         hosts = np.flatnonzero(on & (st.leader >= 0))
         if not self.fcw_on:  # radio only: score the tracks once a second
             if k % (10 * self._fcw_every) == 0 and hosts.size:
@@ -457,6 +475,42 @@ class Engine:
         pos = np.searchsorted(hosts, rows)
         thw_v, ttc_v = headway_and_ttc(rng_[pos], v[rows], est.speed[pos])
         self.warnings.add(self.t, rows, self.sc.fcw.algorithm, self.pop.cls[rows], ttc_v, thw_v,
+                          ttc_true[rows], thw[rows])
+
+    def _fcw_step_fused(self, k: int, v, a, on, thw, ttc_true) -> None:
+        """The FCW part of :meth:`_observe` through the fused kernels (cosim.engine_kernel):
+        the same hosts, estimates, alerts, episodes and warnings."""
+        st = self.bridge.state
+        t = self.t
+        radio = self.radio
+        kernel, scalars = self._fcw_fused
+        bad, hosts, targets, est, valid, rng_, vh, ah = fcw_prepare(
+            on, st.leader, v, a, st.x, st.y, t, *radio.estimate_kernel_args())
+        if bad >= 0:
+            raise IndexError(f"host {hosts[bad]} / target {targets[bad]} out of range")
+        if kernel is not None:
+            alert_h = kernel(rng_, vh, ah, est[2], est[3], *scalars)
+        else:  # a user's numpy algorithm
+            alert_h = self.fcw_eval(rng_, vh, ah, est[2], est[3])
+        ep = self.episodes
+        alert, new, accepted = fcw_finish(
+            hosts, alert_h, valid, v, self._fcw_min_speed, t, ep.in_episode, ep.off_since,
+            ep._threshold, self._alert_drivers, *self._alert_bf)
+        if alert.size != self.pop.n:
+            raise IndexError(f"host rows must be in 0..{self.pop.n - 1}")
+        if accepted.size:
+            self.driver.alerted(accepted, t)
+        if k % (10 * self._fcw_every) == 0:  # tracking error sampled once a second
+            from cosim.network.radio import TrackEstimate
+
+            radio.record_tracking_error(t, hosts, targets, st.x[targets], st.y[targets],
+                                        v[targets], est=TrackEstimate(*est, valid))
+        rows = np.flatnonzero(new)
+        if rows.size == 0:
+            return
+        pos = np.searchsorted(hosts, rows)
+        thw_v, ttc_v = headway_and_ttc(rng_[pos], v[rows], est[2][pos])
+        self.warnings.add(t, rows, self.sc.fcw.algorithm, self.pop.cls[rows], ttc_v, thw_v,
                           ttc_true[rows], thw[rows])
 
     def _drive(self) -> None:

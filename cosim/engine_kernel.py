@@ -11,11 +11,16 @@ caches that SUMO's own step has just evicted), against ~10 us for the arithmetic
 the engine uses it whenever no row is scripted. The results are bit for bit those of the staged
 path (``tests/test_engine_kernel.py`` runs both).
 
+The FCW step is fused the same way, in two calls around the algorithm (which may be a
+user's numpy function): :func:`fcw_prepare` (hosts, the lazy radio's estimates, ranges) and
+:func:`fcw_finish` (alert flags, warning episodes, the drivers' alerts); with the radio's
+estimate they replace ~12 Python-level operations a step (~45 us inside a run).
+
 numba's on-disk cache keys a function on its own file only, not on the functions it calls in
-other files: a change to one of the four kernels would leave a stale compiled :func:`dil_step`
-behind. So the kernel is built in a closure over a digest of the three kernel files' sources,
+other files: a change to one of the kernels they call would leave a stale compiled fused kernel
+behind. So they are built in closures over a digest of the called kernel files' sources,
 which numba's cache index includes (it hashes a closure's cell contents): edit a kernel and
-the next process recompiles :func:`dil_step`.
+the next process recompiles the fused kernels.
 """
 
 from __future__ import annotations
@@ -24,6 +29,7 @@ import hashlib
 from pathlib import Path
 
 import numba
+import numpy as np
 
 from cosim.driver import _kernels as _dk
 from cosim.driver._kernels import B_DISTRACTED, F_PEDAL, driver_step, stamp_where
@@ -34,8 +40,12 @@ from cosim.sumo_bridge._kernels import pull_update, push_select
 
 
 def _sources_digest() -> int:
+    """A digest of the sources of every kernel module the fused kernels call into."""
+    from cosim.fcw import _kernels as _fk
+    from cosim.network import _kernels as _nk
+
     h = hashlib.sha256()
-    for mod in (_bk, _dk, _yk):
+    for mod in (_bk, _dk, _yk, _fk, _nk):
         h.update(Path(mod.__file__).read_bytes())
     return int.from_bytes(h.digest()[:7], "little")  # fits an int64
 
@@ -70,7 +80,8 @@ def _build(digest: int):
     return dil_step
 
 
-dil_step = _build(_sources_digest())
+_DIGEST = _sources_digest()
+dil_step = _build(_DIGEST)
 
 
 @numba.njit(cache=True)
@@ -81,3 +92,77 @@ def observe_prep(active, wrecked, on, accel, ring_row):
     for r in range(on.size):
         on[r] = active[r] and not wrecked[r]
         ring_row[r] = accel[r]
+
+
+def _build_fcw(digest: int):
+    from cosim.driver._kernels import driver_alert
+    from cosim.fcw._kernels import episodes_update_kernel, host_alerts_kernel, rear_range_kernel
+    from cosim.network._kernels import estimate_lazy
+
+    @numba.njit(cache=True)
+    def fcw_prepare(on, leader, v, a, x, y, t, jlast, sub, sub_index, ring, ring_on, ring_j,
+                    seed, comm2, per, nakagami, fading2, pairs, gap_hist, n_gap, phase, buf,
+                    buf_tref, buf_slot, length, period, t0, timeout, constant_speed,
+                    max_curvature):
+        """The FCW inputs of every host on the road with a leader: hosts, targets (their
+        leaders), the lazy radio's estimates (8, m) (TrackEstimate's fields) and validity,
+        the range to the estimated rear bumper and the host's own speed and acceleration.
+        ``bad`` is estimate_lazy's (>= 0: a row out of range)."""
+        n = on.size
+        hosts = np.empty(n, np.int64)
+        m = 0
+        for r in range(n):
+            if on[r] and leader[r] >= 0:
+                hosts[m] = r
+                m += 1
+        hosts = hosts[:m]
+        targets = np.empty(m, np.int64)
+        vh = np.empty(m)
+        ah = np.empty(m)
+        for q in range(m):
+            targets[q] = leader[hosts[q]]
+            vh[q] = v[hosts[q]]
+            ah[q] = a[hosts[q]]
+        est = np.empty((8, m))
+        valid = np.empty(m, np.bool_)
+        bad = estimate_lazy(hosts, targets, t, jlast, sub, sub_index, ring, ring_on, ring_j,
+                            seed, comm2, per, nakagami, fading2, pairs, gap_hist, n_gap, phase,
+                            buf, buf_tref, buf_slot, length, period, t0, timeout,
+                            constant_speed, max_curvature, est, valid)
+        rng = rear_range_kernel(est[0], est[1], est[6], est[4], x, y, hosts)
+        if digest < 0:  # never; the digest in the closure is in numba's cache key
+            bad = -2
+        return bad, hosts, targets, est, valid, rng, vh, ah
+
+    @numba.njit(cache=True)
+    def fcw_finish(hosts, alert_h, valid, v, min_speed, t, in_episode, off_since, threshold,
+                   respond, b, f):
+        """host_alerts -> episode update -> (with ``respond``) the drivers' alert. Returns the
+        (n,) alert flags (empty when a host row is out of range), the (n,) new warnings and
+        the rows whose drivers accepted the alert."""
+        n = in_episode.size
+        alert = host_alerts_kernel(n, hosts, alert_h, valid, v, min_speed)
+        if alert.size != n:
+            return alert, alert, np.zeros(0, np.int64)
+        new = episodes_update_kernel(t, alert, in_episode, off_since, threshold)
+        if not respond:
+            return alert, new, np.zeros(0, np.int64)
+        k = 0
+        for r in range(n):
+            k += alert[r]
+        rows = np.empty(k, np.int64)
+        k = 0
+        for r in range(n):
+            if alert[r]:
+                rows[k] = r
+                k += 1
+        out = np.empty(k, np.int64)
+        acc = driver_alert(rows, t, b, f, out)
+        if digest < 0:
+            acc = 0
+        return alert, new, out[:acc]
+
+    return fcw_prepare, fcw_finish
+
+
+fcw_prepare, fcw_finish = _build_fcw(_DIGEST)

@@ -297,8 +297,15 @@ class DriverModel(_DriverBase):
             rows = _rows(rows).astype(np.int64, copy=False)
         out = np.empty(rows.shape[0], dtype=np.int64)
         k = K.driver_alert(rows, float(t), self._b, self._f, out)
-        if k and self._ends_distraction:
-            self._attention.end_episode(out[:k], t)
+        if k:
+            self.alerted(out[:k], t)
+
+    def alerted(self, rows: np.ndarray, t: float) -> None:
+        """What :meth:`alert` does in Python after its kernel
+        (:func:`cosim.driver._kernels.driver_alert`) accepted ``rows`` at ``t``: with
+        ``alert_ends_distraction`` their eyes come back to the road."""
+        if self._ends_distraction:
+            self._attention.end_episode(rows, t)
 
     def reset_rows(self, rows: np.ndarray, speed: np.ndarray | float = 0.0) -> None:
         """Fresh driver state for ``rows`` (re-inserted after a crash) at ``speed`` (m/s)."""

@@ -191,6 +191,7 @@ def evaluator(fcw: _p.FcwParams, backend: str = "auto") -> Callable[..., np.ndar
         return out if out.dtype == bool else np.asarray(out) > 0
 
     evaluate.__name__ = f"fcw_{fcw.algorithm.replace('-', '_')}"
+    evaluate.bound = g  # type: ignore[attr-defined]  # its .kernel/.scalars: the compiled twin
     return evaluate
 
 

@@ -136,10 +136,14 @@ _FIELDS = ("x", "y", "speed", "accel", "heading", "yaw_rate")
 
 _EMPTY_U8 = np.zeros(0, dtype=np.uint8)
 _EMPTY_F = np.zeros(0)
+_F8 = np.dtype(np.float64)
 
 
 def _f64(a: Any, n: int) -> np.ndarray:
     """(n,) C-contiguous float64 view or copy of an array (scalars broadcast)."""
+    if (type(a) is np.ndarray and a.dtype == _F8 and a.shape == (n,)
+            and a.flags.c_contiguous):
+        return a  # the engine's arrays: no conversion (a few us a step inside a run)
     a = np.asarray(a, dtype=np.float64)
     if a.shape != (n,):
         a = np.broadcast_to(a, (n,))
@@ -323,7 +327,8 @@ class Radio:
         self._nakagami = params.loss_model == "nakagami"
         self._fading2 = params.fading_range * params.fading_range
         self._cs = params.estimator == "constant_speed"
-        if self.lazy and backend == "numba":
+        self._lazy_numba = self.lazy and backend == "numba"
+        if self._lazy_numba:
             self.set_truth = self._set_truth_lazy_numba  # type: ignore[method-assign]
             self.estimate = self._estimate_lazy_numba  # type: ignore[method-assign]
             self._batch = self._batch_lazy_numba  # type: ignore[method-assign]
@@ -709,6 +714,20 @@ class Radio:
             raise IndexError(
                 f"host {hosts[bad]} / target {targets[bad]} out of range for {self.n} rows"
             )
+
+    def estimate_kernel_args(self) -> tuple | None:
+        """What :func:`_kernels.estimate_lazy` takes between ``t`` and ``out`` (the radio's
+        state now, updated in place by the kernel), for callers that run it inside a kernel of
+        their own (the engine's fused FCW step); None for the eager or numpy radio."""
+        if not self._lazy_numba:
+            return None
+        p = self.params
+        st = self.stats
+        return (self.batches - 1, self.sub, self.sub_index, self._ring, self._ring_on,
+                self._ring_j, self._seed, self._comm2, p.per, self._nakagami, self._fading2,
+                self._pairs, st.gap_hist, st.n_gap, self.phase, self.buf, self.buf_tref,
+                self.buf_slot, self.length, p.period, self.t0, p.track_timeout, self._cs,
+                p.max_curvature)
 
     def _estimate_lazy_numba(self, hosts: np.ndarray, targets: np.ndarray,
                              t: float) -> TrackEstimate:

@@ -1,10 +1,33 @@
-"""The engine's fused dil step (cosim.engine_kernel.dil_step) against the staged path."""
+"""The engine's fused kernels (cosim.engine_kernel: the dil step, the FCW step) against the
+staged path, kernel by kernel."""
+
+from dataclasses import dataclass
 
 import numpy as np
 import pytest
 
 from cosim.engine import Engine
+from cosim.fcw import registry
 from cosim.scenario import load_scenario
+
+
+@dataclass(frozen=True)
+class _TtcParams:
+    ttc: float = 3.0
+
+
+def _ttc_alert(R, vF, aF, vL, aL, p):
+    """A user's numpy algorithm (no compiled twin): closing with TTC under p.ttc."""
+    closing = vF - vL
+    with np.errstate(invalid="ignore", divide="ignore"):
+        return (closing > 0) & (R / closing < p.ttc)
+
+
+@pytest.fixture
+def user_algorithm():
+    registry.register("x-ttc-fused", _ttc_alert, _TtcParams)
+    yield "x-ttc-fused"
+    registry.unregister("x-ttc-fused")
 
 
 def _run(fused: bool, **over):
@@ -17,9 +40,15 @@ def _run(fused: bool, **over):
 @pytest.mark.parametrize("over", [
     {"driver.distracted_fraction": 0.2},  # crashes, wrecks, re-insertions
     {"fcw.algorithm": "nhtsa-early"},  # alerts into the emergency state
+    {"fcw.algorithm": "nhtsa"},  # the three-level algorithm (int8 levels)
+    {"fcw.algorithm": "camp", "fcw.driver_response": False},  # shadow mode
+    {"fcw.algorithm": "user"},  # a registered numpy algorithm between the fused calls
 ])
-def test_fused_step_equals_staged_step(over):
+def test_fused_step_equals_staged_step(over, user_algorithm):
+    if over.get("fcw.algorithm") == "user":
+        over = {**over, "fcw.algorithm": user_algorithm}
     (e1, r1), (e2, r2) = _run(True, **over), _run(False, **over)
+    assert e1._fcw_fused is not None or "fcw.algorithm" not in over
     assert len(r1.collisions) > 0 or len(r1.warnings) > 0  # the run exercises crashes/alerts
     assert r1.collisions.equals(r2.collisions)
     assert r1.warnings.equals(r2.warnings)
@@ -27,6 +56,9 @@ def test_fused_step_equals_staged_step(over):
         np.testing.assert_array_equal(getattr(e1.dyn, name), getattr(e2.dyn, name))
     for a, b in zip(e1.driver.kernel_args(), e2.driver.kernel_args()):
         np.testing.assert_array_equal(a, b)
+    if e1.fcw_on:
+        np.testing.assert_array_equal(e1.episodes.in_episode, e2.episodes.in_episode)
+        np.testing.assert_array_equal(e1.episodes.off_since, e2.episodes.off_since)
     np.testing.assert_array_equal(e1.last_distracted, e2.last_distracted)
     st1, st2 = e1.bridge.state, e2.bridge.state
     for name in ("pos", "lane", "leader", "gap", "leader_speed", "active", "wrecked", "x", "y"):
