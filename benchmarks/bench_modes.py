@@ -3,6 +3,9 @@
     python benchmarks/bench_modes.py [--duration 900] [--repeat 3]
         [--modes cfm,dil,dil+radio,dil+camp] [--set driver.distracted_fraction=0.0]
 
+A mode may end in ``/staged`` (e.g. ``dil/staged``): the engine then runs its kernels one by
+one instead of the fused kernels of cosim.engine_kernel (same results), for A/B timing.
+
 Plain SUMO: the same network, the same 150 vTypes (SUMO's IDM with each driver's parameters) and
 the same evenly spaced fleet, stepped with libsumo.simulationStep() and nothing else but the
 route extension every 10 s that keeps the fleet on the ring (set-up not timed). Each cosim mode runs the full engine (cosim.run) for the same simulated time. Runs are
@@ -78,9 +81,14 @@ def cosim_scenario(mode: str, duration: float, sets: list[str]):
 
 
 def cosim_mode(sc, mode: str) -> float:
+    """Wall time of the full engine in ``mode``; a trailing ``/staged`` runs the engine's
+    kernels one by one instead of its fused kernels (cosim.engine_kernel), for A/B runs."""
+    mode, _, how = mode.partition("/")
     s2 = mode_scenario(sc, mode)
     t0 = time.perf_counter()
-    Engine(s2, progress=False).run()
+    eng = Engine(s2, progress=False)
+    eng.fused = how != "staged"
+    eng.run()
     return time.perf_counter() - t0
 
 
@@ -104,10 +112,10 @@ def main() -> None:
     steps = int(round(sc.duration / sc.step_length))
     print(f"{sc.fleet.vehicles} vehicles, {sc.duration:.0f} s simulated ({steps} steps), "
           f"overrides {args.set}, median of {args.repeat}")
-    print(f"{'run':<12} {'wall s':>8} {'us/step':>9} {'ratio':>7}")
+    print(f"{'run':<22} {'wall s':>8} {'us/step':>9} {'ratio':>7}")
     for name, ts in times.items():
         med = statistics.median(ts)
-        print(f"{name:<12} {med:8.2f} {med / steps * 1e6:9.0f} {med / base:7.2f}")
+        print(f"{name:<22} {med:8.2f} {med / steps * 1e6:9.0f} {med / base:7.2f}")
 
 
 if __name__ == "__main__":

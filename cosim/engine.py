@@ -211,10 +211,15 @@ class Engine:
         veh = self.sc.vehicle
         length = float(getattr(veh, "length", 4.5))
         width = float(getattr(veh, "width", 1.8))
+        # cfm mode drives with the scenario's CFM; dil keeps IDM (SUMO's lane-change logic)
+        krauss = self.sc.mode == "cfm" and self.sc.cfm.model == "krauss"
+        model = "Krauss" if krauss else "IDM"
+        sigma = float(self.sc.cfm.sigma)
         return [
             DriverType(accel=float(p.alpha[i]), decel=float(p.beta[i]), tau=float(p.tau[i]),
                        min_gap=float(p.s0[i]), delta=float(p.delta),
-                       speed_factor=float(p.v0[i] / self.speed_limit), length=length, width=width)
+                       speed_factor=float(p.v0[i] / self.speed_limit), length=length, width=width,
+                       model=model, sigma=sigma)
             for i in range(p.n)
         ]
 

@@ -63,6 +63,25 @@ class NetworkParams:
 
 
 @dataclass(frozen=True)
+class CfmParams:
+    """The car-following model SUMO drives the fleet with in cfm mode.
+
+    ``"idm"``: SUMO's IDM with each driver's parameters (the driver model's own IDM, without
+    the human parts). ``"krauss"``: SUMO's default model (Krauss with driver imperfection
+    ``sigma``), what a plain SUMO study uses; the same accel, decel, tau and minGap per driver.
+    In dil mode SUMO's vTypes stay IDM: there SUMO's model only feeds its lane-change logic.
+    """
+
+    model: Literal["idm", "krauss"] = "idm"
+    sigma: float = 0.5
+    """Krauss driver imperfection in [0, 1] (SUMO's default 0.5): each step a random slowdown
+    of up to sigma x accel x dt"""
+
+    def __post_init__(self) -> None:
+        check_range("sigma", self.sigma, 0.0, 1.0)
+
+
+@dataclass(frozen=True)
 class FleetParams:
     """The fleet: how many vehicles and how they start."""
 
@@ -130,6 +149,7 @@ class Scenario:
     """s, SUMO step and driver/dynamics update"""
     mode: Literal["dil", "cfm"] = "dil"
     network: NetworkParams = field(default_factory=NetworkParams)
+    cfm: CfmParams = field(default_factory=CfmParams)
     fleet: FleetParams = field(default_factory=FleetParams)
     population: PopulationParams = field(default_factory=PopulationParams)
     driver: DriverParams = field(default_factory=DriverParams)

@@ -78,9 +78,10 @@ def cmd_compare(args: argparse.Namespace) -> int:
 
     _positive("--workers", args.workers)
     ngsim = None if args.ngsim == "none" else args.ngsim
+    models = tuple(m.strip() for m in args.cfm_models.split(",") if m.strip())
     res = run_compare(args.scenario, args.out, overrides=_overrides(args), ngsim=ngsim,
                       scheduler=args.scheduler, workers=args.workers, progress=not args.quiet,
-                      force=args.force)
+                      force=args.force, cfm_models=models)
     print((res.out_dir / "compare.md").read_text())
     print(f"cosim: comparison in {res.out_dir}; report {res.report}")
     return _report_failures(res.records)
@@ -126,6 +127,10 @@ def add_parsers(subparsers) -> None:
     p.add_argument("--ngsim", default="default",
                    help="NGSIM file for the headway comparison (default: the shipped I-80 "
                         "pair file; 'none' to skip)")
+    p.add_argument("--cfm-models", default="idm,krauss",
+                   help="SUMO car-following models run in cfm mode, comma-separated: idm "
+                        "(the drivers' IDM), krauss (SUMO's default; sigma = cfm.sigma); "
+                        "default idm,krauss")
     p.add_argument("--out", default="runs/compare", help="output directory")
     _cluster_options(p)
     p.set_defaults(func=cmd_compare)

@@ -1,8 +1,10 @@
 """Pure CFM against driver in the loop: the same population, network and seed in both modes.
 
-:func:`run_compare` runs the base scenario twice, ``mode = "cfm"`` and ``mode = "dil"``
-(everything else equal, so the sampled drivers are the same), every vehicle traced every step,
-and writes a comparison table, the headway figure and a report into ``OUT``.
+:func:`run_compare` runs the base scenario in ``mode = "cfm"`` once per SUMO car-following
+model (``cfm``: SUMO's IDM with the drivers' parameters; ``cfm-krauss``: SUMO's default Krauss
+model with driver imperfection ``cfm.sigma``, what a plain SUMO study drives with) and once in
+``mode = "dil"`` (everything else equal, so the sampled drivers are the same), every vehicle
+traced every step, and writes a comparison table, the headway figure and a report into ``OUT``.
 
 Measures (our operational choices):
 
@@ -12,7 +14,8 @@ Measures (our operational choices):
   accelerations of one vehicle over the step length, only between consecutive steps (a gap in a
   vehicle's trace, e.g. a crash removal, starts anew). Reported: acceleration sd, P5, P95,
   min; |jerk| RMS, P95, max, and the share of samples with |jerk| > ``jerk_limit`` =
-  2 m/s^3 (a common passenger-comfort bound).
+  2 m/s^3 (a common passenger-comfort bound). Samples before ``output.warmup`` are left out
+  (the start from rest dominates the jerk of short runs).
 - **warnings**: total, false (``outcome == "false"``: no real conflict followed, see
   :mod:`cosim.metrics.warning_log`), the false-warning share, and false warnings per
   vehicle-hour. If the scenario has no FCW algorithm the comparison uses ``camp`` (the FCW
@@ -44,6 +47,9 @@ from cosim.metrics import ClassHistogram, HeadwayHistogram
 from cosim.scenario import Scenario, load_scenario
 
 MODES = ("cfm", "dil")
+CFM_MODELS = ("idm", "krauss")
+"""SUMO car-following models compared in cfm mode by default: its IDM with the drivers'
+parameters, and Krauss (SUMO's default model, sigma = the scenario's ``cfm.sigma``)"""
 MOVING_SPEED = 0.5  # m/s: samples slower than this are standstill (no kinematics statistics)
 JERK_LIMIT = 2.0  # m/s^3: comfort bound for the share of high-jerk samples (our choice)
 NGSIM_PAIRS = "i80_cf_pairs_teryzh_reconstructed.csv.gz"
@@ -84,13 +90,16 @@ def ks_histogram(h: ClassHistogram, sample: np.ndarray, cls: str = "all") -> flo
 
 
 def kinematics_stats(traces: pd.DataFrame, step: float, moving_speed: float = MOVING_SPEED,
-                     jerk_limit: float = JERK_LIMIT) -> dict[str, float]:
+                     jerk_limit: float = JERK_LIMIT, warmup: float = 0.0) -> dict[str, float]:
     """Acceleration and jerk statistics over all traced vehicles (see the module docstring).
 
-    ``traces`` columns: time (s), row, speed (m/s), accel (m/s^2).
+    ``traces`` columns: time (s), row, speed (m/s), accel (m/s^2). Samples before ``warmup``
+    (s; the scenario's ``output.warmup``) are left out.
     """
     keys = ("samples", "accel_sd", "accel_p05", "accel_p95", "accel_min", "jerk_rms",
             "jerk_abs_p95", "jerk_abs_max", "jerk_share_above_limit")
+    if traces is not None and warmup > 0 and len(traces):
+        traces = traces[traces["time"] >= warmup]
     if traces is None or len(traces) == 0:
         return dict.fromkeys(keys, math.nan)
     d = traces.sort_values(["row", "time"])
@@ -139,26 +148,41 @@ class CompareResult:
     out_dir: Path
     records: list[RunRecord]
     table: pd.DataFrame
-    """rows: measures; columns: cfm, dil"""
+    """rows: measures; columns: cfm, cfm-krauss, dil (the compared configurations)"""
     report: Path
 
 
-def compare_specs(base: Scenario, out_dir: str | Path) -> list[RunSpec]:
+def config_name(mode: str, cfm_model: str = "idm") -> str:
+    """Column name of a compared configuration: ``cfm`` (SUMO's IDM), ``cfm-krauss``, ``dil``."""
+    return mode if mode == "dil" or cfm_model == "idm" else f"{mode}-{cfm_model}"
+
+
+def compare_specs(base: Scenario, out_dir: str | Path,
+                  cfm_models: tuple[str, ...] = CFM_MODELS) -> list[RunSpec]:
+    """One run per CFM of ``cfm_models`` (cfm mode) and one in dil mode, same seed and drivers."""
     import dataclasses
 
     fcw = base.fcw if base.fcw.algorithm != "none" else dataclasses.replace(
         base.fcw, algorithm="camp")
     rows = tuple(range(base.fleet.vehicles))
     out = Path(out_dir)
-    return [RunSpec(m, base.replace(mode=m, fcw=fcw), out / "runs" / f"{m}-seed{base.seed}",
-                    (("mode", m),), trace_rows=rows) for m in MODES]
+    configs = [("cfm", m) for m in cfm_models] + [("dil", base.cfm.model)]
+    specs = []
+    for mode, model in configs:
+        name = config_name(mode, model)
+        sc = base.replace(mode=mode, fcw=fcw, cfm=dataclasses.replace(base.cfm, model=model))
+        specs.append(RunSpec(name, sc, out / "runs" / f"{name}-seed{base.seed}",
+                             (("mode", mode), ("cfm.model", model)), trace_rows=rows))
+    return specs
 
 
 def run_compare(scenario: str | Path | Scenario | None = None, out_dir: str | Path = "runs/compare",
                 *, overrides: dict[str, Any] | None = None, ngsim: str | Path | None = "default",
                 scheduler: str = "local", workers: int | None = None, progress: bool = True,
-                force: bool = False) -> CompareResult:
-    """Run cfm and dil on the same population and seed; write ``compare.csv/.md``, a report.
+                force: bool = False,
+                cfm_models: tuple[str, ...] = CFM_MODELS) -> CompareResult:
+    """Run cfm (one run per SUMO model of ``cfm_models``) and dil on the same population and
+    seed; write ``compare.csv/.md``, a report.
 
     ``ngsim``: NGSIM trajectory file for the headway comparison; ``"default"`` = the shipped
     pair file if found; None = no NGSIM comparison.
@@ -170,7 +194,11 @@ def run_compare(scenario: str | Path | Scenario | None = None, out_dir: str | Pa
     elif ngsim is not None and not Path(ngsim).is_file():
         raise ConfigError("ngsim", str(ngsim), "no such file")
     out = Path(out_dir)
-    specs = compare_specs(base, out)
+    bad = [m for m in cfm_models if m not in CFM_MODELS]
+    if bad or not cfm_models:
+        raise ConfigError("cfm_models", ",".join(cfm_models),
+                          f"must be one or more of {', '.join(CFM_MODELS)}")
+    specs = compare_specs(base, out, tuple(cfm_models))
     out.mkdir(parents=True, exist_ok=True)
     records = run_specs(specs, scheduler=scheduler, workers=workers, progress=progress,
                         force=force)
@@ -188,7 +216,8 @@ def run_compare(scenario: str | Path | Scenario | None = None, out_dir: str | Pa
         col["collisions"] = float(s.get("collisions", math.nan))
         for c, v in (s.get("collisions_by_class") or {}).items():
             col[f"collisions_{c}"] = float(v)
-        col.update(kinematics_stats(d.traces, base.step_length))
+        col.update(kinematics_stats(d.traces, base.step_length,
+                                    warmup=float(base.output.warmup)))
         col.update(warning_rates(d.warnings, int(s.get("vehicles", 0)),
                                  float(s.get("simulated_time_s", 0.0))))
         hd = s.get("headway_histogram")
@@ -213,7 +242,8 @@ def run_compare(scenario: str | Path | Scenario | None = None, out_dir: str | Pa
     failed = [r for r in records if not r.ok]
     note = ("" if not failed else "Failed runs: " + "; ".join(
         f"{r.key}: {(r.error or r.status).splitlines()[-1]}" for r in failed))
-    report = write_report(out, f"cosim compare: {base.name}, cfm vs dil (seed {base.seed})", [
+    report = write_report(out, f"cosim compare: {base.name}, "
+                          f"{' vs '.join(sp.config for sp in specs)} (seed {base.seed})", [
         Section("Measures", (note + "\n\n" if note else "") + md),
         Section("Time headway against NGSIM",
                 f"NGSIM file: {Path(ngsim).name if ngsim else 'none'}", [fig]),

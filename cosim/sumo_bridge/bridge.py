@@ -70,15 +70,20 @@ class DriverType:
     speed_factor: float  # desired speed / lane speed limit
     length: float  # m
     width: float  # m
+    model: str = "IDM"  # SUMO carFollowModel: "IDM" or "Krauss"
+    sigma: float = 0.5  # Krauss driver imperfection (ignored by IDM)
 
 
 def vtypes_xml(types: list[DriverType]) -> str:
-    """SUMO additional file with vType ``drv{i}`` (IDM, the driver's parameters) per driver."""
+    """SUMO additional file with vType ``drv{i}`` (IDM or Krauss, the driver's parameters)
+    per driver."""
     lines = ["<additional>"]
     for i, d in enumerate(types):
+        model = (f'carFollowModel="IDM" delta="{d.delta:.6g}"' if d.model == "IDM"
+                 else f'carFollowModel="{d.model}" sigma="{d.sigma:.6g}"')
         lines.append(
-            f'  <vType id="drv{i}" carFollowModel="IDM" accel="{d.accel:.6g}" decel="{d.decel:.6g}" '
-            f'tau="{d.tau:.6g}" minGap="{d.min_gap:.6g}" delta="{d.delta:.6g}" '
+            f'  <vType id="drv{i}" {model} accel="{d.accel:.6g}" decel="{d.decel:.6g}" '
+            f'tau="{d.tau:.6g}" minGap="{d.min_gap:.6g}" '
             f'speedFactor="{d.speed_factor:.6g}" speedDev="0" maxSpeed="70" '
             f'emergencyDecel="{max(9.0, d.decel):.6g}" length="{d.length:.6g}" width="{d.width:.6g}"/>'
         )

@@ -67,3 +67,25 @@ def test_failure_keeps_partial_results_marked_incomplete(tmp_path, monkeypatch):
     assert meta["simulated_time_s"] == pytest.approx(20.0)
     assert (tmp_path / "vehicles.parquet").is_file()  # what was done is kept
     assert exc.value.results.summary["simulated_time_s"] == meta["simulated_time_s"]
+
+
+@pytest.mark.parametrize("model, imperfection", [("idm", -1.0), ("krauss", 0.3)])
+def test_cfm_model_is_the_vtype_sumo_drives_with(tmp_path, model, imperfection):
+    over = {"mode": "cfm", "cfm.model": model, "cfm.sigma": 0.3, "duration": 1.0,
+            "fleet.vehicles": 20, "population.exact_counts": []}
+    eng = Engine(load_scenario(overrides=over), progress=False)
+    eng.bridge.start(eng.driver_types(), tmp_path)
+    try:
+        vt = eng.bridge.api.vehicletype
+        for i in (0, 19):
+            # SUMO reports no imperfection (-1) for IDM, Krauss's sigma for Krauss
+            assert vt.getImperfection(f"drv{i}") == pytest.approx(imperfection)
+            assert vt.getAccel(f"drv{i}") == pytest.approx(eng.pop.alpha[i], rel=1e-5)
+            assert vt.getTau(f"drv{i}") == pytest.approx(eng.pop.tau[i], rel=1e-5)
+    finally:
+        eng.bridge.close()
+
+
+def test_dil_keeps_idm_vtypes_whatever_the_cfm_model():
+    sc = load_scenario(overrides={"cfm.model": "krauss", "duration": 1.0})
+    assert {t.model for t in Engine(sc, progress=False).driver_types()} == {"IDM"}
