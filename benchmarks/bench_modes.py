@@ -3,8 +3,9 @@
     python benchmarks/bench_modes.py [--duration 900] [--repeat 3]
         [--modes cfm,dil,dil+radio,dil+camp] [--set driver.distracted_fraction=0.0]
 
-A mode may end in ``/staged`` (e.g. ``dil/staged``): the engine then runs its kernels one by
-one instead of the fused kernels of cosim.engine_kernel (same results), for A/B timing.
+A mode may end in flags for A/B timing (same results): ``/staged`` (e.g. ``dil/staged``) runs
+the engine's kernels one by one instead of the fused kernels of cosim.engine_kernel, ``/read``
+reads every lane position from SUMO instead of predicting those that are exact (dil).
 
 Plain SUMO: the same network, the same 150 vTypes (SUMO's IDM with each driver's parameters) and
 the same evenly spaced fleet, stepped with libsumo.simulationStep() and nothing else but the
@@ -81,13 +82,15 @@ def cosim_scenario(mode: str, duration: float, sets: list[str]):
 
 
 def cosim_mode(sc, mode: str) -> float:
-    """Wall time of the full engine in ``mode``; a trailing ``/staged`` runs the engine's
-    kernels one by one instead of its fused kernels (cosim.engine_kernel), for A/B runs."""
-    mode, _, how = mode.partition("/")
+    """Wall time of the full engine in ``mode``. Flags after ``/`` for A/B runs: ``staged`` runs
+    the engine's kernels one by one instead of its fused kernels (cosim.engine_kernel),
+    ``read`` reads every lane position from SUMO instead of predicting the exact ones."""
+    mode, *flags = mode.split("/")
     s2 = mode_scenario(sc, mode)
     t0 = time.perf_counter()
     eng = Engine(s2, progress=False)
-    eng.fused = how != "staged"
+    eng.fused = "staged" not in flags
+    eng.bridge.predict_positions = "read" not in flags
     eng.run()
     return time.perf_counter() - t0
 

@@ -75,7 +75,12 @@ def main() -> None:
     if args.staged:
         eng.fused = False
     if eng.fcw_on:
+        import cosim.engine as engine_module
+
         wrap(eng, "_fcw_step_fused", "fused FCW step (all of it)")
+        wrap(engine_module, "fcw_prepare", "  fcw_prepare (V2V tracks, ranges)")
+        wrap(engine_module, "fcw_finish", "  fcw_finish (alerts, episodes)")
+        wrap(eng.warnings, "add", "  warnings.add")
         wrap(eng, "fcw_eval", "fcw algorithm")
         wrap(eng.episodes, "update", "warning episodes")
         wrap(eng.driver, "alert", "driver.alert")

@@ -204,3 +204,30 @@ def push_select(speed, accel, hold, active, pending, wrecked, sent, fresh, st_sp
             fresh[r] = False
         st_speed[r] = v
     return act[:c], val[:c]
+
+
+@njit(cache=True)
+def predict_positions(rows, nonempty, counts, active, lane, st_pos, speed, ts, v_max, pos,
+                      need):
+    """Lane positions SUMO's Euler step gives without asking it, where that is exact.
+
+    A vehicle that was on the road at the last read (``active``), is on the same lane now and
+    was commanded ``speed[r] <= v_max`` moved ``speed[r] * ts`` along it: SUMO's Euler update is
+    ``pos += v * TS`` with the commanded speed (speed mode 32), the same double operation. Those
+    positions go to ``pos`` (in the order of ``rows``); the indices q of the other vehicles (new,
+    lane changed, edge changed) go to ``need`` for a real read. Returns how many need one.
+    """
+    k = 0
+    start = 0
+    for li in range(nonempty.size):
+        ln = nonempty[li]
+        for q in range(start, start + counts[li]):
+            r = rows[q]
+            v = speed[r]
+            if active[r] and lane[r] == ln and 0.0 <= v <= v_max:
+                pos[q] = st_pos[r] + v * ts
+            else:
+                need[k] = q
+                k += 1
+        start += counts[li]
+    return k

@@ -31,6 +31,7 @@ from cosim.sumo_bridge import _kernels as _k
 from cosim.sumo_bridge.geometry import LaneTable, read_lanes, successor_edges
 
 SPEED_MODE_OVERRIDE = 32
+PREDICT_MAX_SPEED = 69.0  # m/s: positions are predicted only below the vTypes' maxSpeed (70)
 """SUMO speed mode with all checks off (safe speed, max accel/decel, right of way): cosim's
 dynamics decide; collisions are physical contacts only."""
 LANE_CHANGE_ON = 0b011001010101  # SUMO's default lane-change mode (1621)
@@ -169,6 +170,11 @@ class SumoBridge:
         self._index_in_edge = np.asarray(self.lanes.index_in_edge, np.int64)
         self._empty = np.zeros(0)  # stands in for an array a kernel does not read
         self._rows_buf = np.empty(n, np.int64)  # rows of the vehicles pull() found, lane by lane
+        self._need_buf = np.empty(n, np.int64)  # read(): vehicles whose position SUMO is asked
+        self.predict_positions = not any("ballistic" in a for a in self._extra)
+        """dil: lane positions of vehicles that stayed on their lane are computed (pos + v TS,
+        SUMO's Euler update), not read; off with the ballistic update"""
+        self.verify_positions = False  # tests: read every position too and compare (exact)
         self._seg_hint = np.full((2, n), -1, np.int64)  # pose: last segment of front and rear
         self.need_pose = True  # the engine turns the pose off when nothing uses it
         self.override_rows: set[int] = set()  # rows scripted in cfm mode (speed mode 32)
@@ -218,6 +224,7 @@ class SumoBridge:
         self._started = True
         self.v = api.vehicle
         self.sim = api.simulation
+        self._ts = float(self.sim.getDeltaT())  # s, SUMO's TS (its Euler step: pos += v TS)
         self._get_pos = self._fast("getLanePosition")
         self._get_speed = self._fast("getSpeed")
         self._get_leader = self._fast("getLeader")  # raw: ("", -1.0) when there is no leader
@@ -382,7 +389,28 @@ class SumoBridge:
         rows = self._rows_buf[:m]
         if _k.parse_rows(np.frombuffer("".join(all_ids).encode(), np.uint8), rows) != m:
             rows = np.fromiter(map(self.row_of.__getitem__, all_ids), np.int64, m)
-        pos = np.fromiter(map(self._get_pos, all_ids), float, m)
+        if self.predict_positions and self.override:
+            # dil: a vehicle that stayed on its lane moved exactly its commanded speed x TS;
+            # SUMO is asked only for the others (new, lane or edge changed: ~0.3 % a step)
+            pos = np.empty(m)
+            need = self._need_buf[:m]
+            k = _k.predict_positions(rows, np.array(nonempty, np.int64),
+                                     np.array(counts, np.int64), self.state.active,
+                                     self.state.lane, self.state.pos, self.state.speed,
+                                     self._ts, PREDICT_MAX_SPEED, pos, need)
+            if k:
+                get_pos = self._get_pos
+                for q in need[:k].tolist():
+                    pos[q] = get_pos(all_ids[q])
+            if self.verify_positions:
+                read = np.fromiter(map(self._get_pos, all_ids), float, m)
+                bad = np.flatnonzero(read != pos)
+                if bad.size:
+                    raise AssertionError(
+                        f"t = {self.t}: predicted lane positions differ from SUMO's for "
+                        f"{[all_ids[q] for q in bad[:5]]}: {pos[bad[:5]]} vs {read[bad[:5]]}")
+        else:
+            pos = np.fromiter(map(self._get_pos, all_ids), float, m)
         speed = (np.fromiter(map(self._get_speed, all_ids), float, m) if not self.override
                  else self._empty)
         # leaders: the next vehicle in the same lane; the lane's front-most asks SUMO

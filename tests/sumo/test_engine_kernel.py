@@ -68,3 +68,24 @@ def test_fused_step_equals_staged_step(over, user_algorithm):
         s.pop("wall_time_s")
         s.pop("real_time_factor")
     assert s1 == s2
+
+
+def test_predicted_lane_positions_are_sumos_exactly():
+    """dil: positions of vehicles that stayed on their lane are computed (pos + v TS), not
+    read. Every step of a crash-heavy run (wrecks held, removals, re-insertions, lane and edge
+    changes) checks them against SUMO's getLanePosition bit for bit, and the whole run equals
+    one that reads every position."""
+    over = {"driver.distracted_fraction": 0.2, "duration": 300.0}
+    sc = load_scenario(overrides=over)
+    runs = {}
+    for how in ("verify", "read"):
+        eng = Engine(sc, progress=False)
+        eng.bridge.verify_positions = how == "verify"  # raises on the first difference
+        eng.bridge.predict_positions = how == "verify"
+        runs[how] = (eng, eng.run())
+    (e1, r1), (e2, r2) = runs["verify"], runs["read"]
+    assert r1.summary["reinserted"] > 0 and len(r1.collisions) > 20
+    assert r1.collisions.equals(r2.collisions)
+    for name in ("pos", "lane", "gap", "leader"):
+        np.testing.assert_array_equal(getattr(e1.bridge.state, name),
+                                      getattr(e2.bridge.state, name))
