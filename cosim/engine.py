@@ -25,9 +25,9 @@ import simpy
 
 from cosim import __version__
 from cosim.driver._kernels import stamp_where
-from cosim.engine_kernel import dil_step, fcw_finish, fcw_prepare, observe_prep
 from cosim.driver.population import CLASSES, Population, sample_population
 from cosim.dynamics import yaw_rate
+from cosim.engine_kernel import dil_step, fcw_finish, fcw_prepare, observe_prep
 from cosim.fcw import host_alerts, rear_range
 from cosim.metrics import headway_and_ttc
 from cosim.scenario import Scenario, dump_scenario, validate_network

@@ -32,18 +32,19 @@ import numba
 import numpy as np
 
 from cosim.driver import _kernels as _dk
-from cosim.driver._kernels import B_DISTRACTED, F_PEDAL, driver_step, stamp_where
+from cosim.driver._kernels import B_DISTRACTED, F_PEDAL, driver_alert, driver_step, stamp_where
 from cosim.dynamics import _kernels as _yk
 from cosim.dynamics._kernels import step_kernel
+from cosim.fcw import _kernels as _fk
+from cosim.fcw._kernels import episodes_update_kernel, host_alerts_kernel, rear_range_kernel
+from cosim.network import _kernels as _nk
+from cosim.network._kernels import estimate_lazy
 from cosim.sumo_bridge import _kernels as _bk
 from cosim.sumo_bridge._kernels import pull_update, push_select
 
 
 def _sources_digest() -> int:
     """A digest of the sources of every kernel module the fused kernels call into."""
-    from cosim.fcw import _kernels as _fk
-    from cosim.network import _kernels as _nk
-
     h = hashlib.sha256()
     for mod in (_bk, _dk, _yk, _fk, _nk):
         h.update(Path(mod.__file__).read_bytes())
@@ -95,10 +96,9 @@ def observe_prep(active, wrecked, on, accel, ring_row):
 
 
 def _build_fcw(digest: int):
-    from cosim.driver._kernels import driver_alert
-    from cosim.fcw._kernels import episodes_update_kernel, host_alerts_kernel, rear_range_kernel
-    from cosim.network._kernels import estimate_lazy
-
+    # the kernels it calls are module globals, not locals: a closure cell holding a numba
+    # dispatcher would put the dispatcher's per-process id into the cache key (a recompile,
+    # ~1 s, in every process); only the digest may be a cell
     @numba.njit(cache=True)
     def fcw_prepare(on, leader, v, a, x, y, t, jlast, sub, sub_index, ring, ring_on, ring_j,
                     seed, comm2, per, nakagami, fading2, pairs, gap_hist, n_gap, phase, buf,

@@ -105,7 +105,7 @@ def parse_rows(buf, out):
 @njit(cache=True)
 def any_true(a):
     """``a.any()`` for a bool array (numpy's reduction costs ~2-10 us at this size)."""
-    for i in range(a.size):
+    for i in range(a.size):  # noqa: SIM110 (a loop: numba compiles no generator any())
         if a[i]:
             return True
     return False

@@ -69,7 +69,7 @@ def test_failure_keeps_partial_results_marked_incomplete(tmp_path, monkeypatch):
     assert exc.value.results.summary["simulated_time_s"] == meta["simulated_time_s"]
 
 
-@pytest.mark.parametrize("model, imperfection", [("idm", -1.0), ("krauss", 0.3)])
+@pytest.mark.parametrize(("model", "imperfection"), [("idm", -1.0), ("krauss", 0.3)])
 def test_cfm_model_is_the_vtype_sumo_drives_with(tmp_path, model, imperfection):
     over = {"mode": "cfm", "cfm.model": model, "cfm.sigma": 0.3, "duration": 1.0,
             "fleet.vehicles": 20, "population.exact_counts": []}
