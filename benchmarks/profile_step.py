@@ -70,7 +70,7 @@ def main() -> None:
     wrap(eng, "_observe", "observe (stats, radio truth, FCW)")
     if eng.radio is not None:
         wrap(eng.radio, "_batch", "radio batch (in env.step)")
-        wrap(eng.radio, "set_truth", "radio.set_truth")
+        wrap(eng.radio, "set_truth_curvature", "radio.set_truth_curvature")
         wrap(eng.radio, "estimate", "radio.estimate")
     if args.staged:
         eng.fused = False

@@ -26,7 +26,6 @@ import simpy
 from cosim import __version__
 from cosim.driver._kernels import stamp_where
 from cosim.driver.population import CLASSES, Population, sample_population
-from cosim.dynamics import yaw_rate
 from cosim.engine_kernel import dil_step, fcw_finish, fcw_prepare, observe_prep
 from cosim.fcw import host_alerts, rear_range
 from cosim.metrics import headway_and_ttc
@@ -432,20 +431,23 @@ class Engine:
         if self.smooth is not None and warm:
             self.smooth.add(a, on, self._cls64)
         sample = k % self._thw_every == 0
-        if not (sample or self.fcw_on or self.warnings.n_open):
+        every_row = sample or self.warnings.n_open
+        if not (every_row or self.fcw_on):
             return  # nothing below needs this step
-        thw, ttc_true = headway_and_ttc(st.gap, v, st.leader_speed, where=on)
+        thw = ttc_true = None  # without samples or open warnings: only new warnings need them
+        if every_row:
+            thw, ttc_true = headway_and_ttc(st.gap, v, st.leader_speed, where=on)
         if sample:
             # headway history for attribution ("2 s before the crash"), at the sampling rate
             self._thw_ring[(k // self._thw_every) % self._thw_lag] = thw
             if warm:
                 self.thw_hist.add(thw, self._cls64)  # NaN (no leader, off the road) skipped
                 self.ttc_hist.add(ttc_true, self._cls64)
-        self.warnings.update(self.t, ttc_true, self._collided_now)
+        if ttc_true is not None:
+            self.warnings.update(self.t, ttc_true, self._collided_now)  # no-op with none open
         if not self.radio_on:
             return
-        self.radio.set_truth(self.t, st.x, st.y, v, a, st.heading, yaw_rate(v, st.curvature),
-                             on)
+        self.radio.set_truth_curvature(self.t, st.x, st.y, v, a, st.heading, st.curvature, on)
         if k % self._fcw_every:
             return
         if self._fcw_fused is not None and self.fused:
@@ -479,8 +481,17 @@ class Engine:
             return
         pos = np.searchsorted(hosts, rows)
         thw_v, ttc_v = headway_and_ttc(rng_[pos], v[rows], est.speed[pos])
+        thw_t, ttc_t = self._truth_at(rows, v, on, thw, ttc_true)
         self.warnings.add(self.t, rows, self.sc.fcw.algorithm, self.pop.cls[rows], ttc_v, thw_v,
-                          ttc_true[rows], thw[rows])
+                          ttc_t, thw_t)
+
+    def _truth_at(self, rows, v, on, thw, ttc_true):
+        """Ground-truth (time headway, TTC) of ``rows``: from the step's arrays when they were
+        computed, else for those rows alone (the same values)."""
+        if thw is not None:
+            return thw[rows], ttc_true[rows]
+        st = self.bridge.state
+        return headway_and_ttc(st.gap[rows], v[rows], st.leader_speed[rows], where=on[rows])
 
     def _fcw_step_fused(self, k: int, v, a, on, thw, ttc_true) -> None:
         """The FCW part of :meth:`_observe` through the fused kernels (cosim.engine_kernel):
@@ -515,8 +526,9 @@ class Engine:
             return
         pos = np.searchsorted(hosts, rows)
         thw_v, ttc_v = headway_and_ttc(rng_[pos], v[rows], est[2][pos])
+        thw_t, ttc_t = self._truth_at(rows, v, on, thw, ttc_true)
         self.warnings.add(t, rows, self.sc.fcw.algorithm, self.pop.cls[rows], ttc_v, thw_v,
-                          ttc_true[rows], thw[rows])
+                          ttc_t, thw_t)
 
     def _drive(self) -> None:
         """Driver in the loop: perception -> driver -> dynamics -> commanded speed."""

@@ -470,25 +470,37 @@ def link_uniform(seed, g, sender, host, n):
 def lazy_truth(x, y, v, a, h, w, on, truth, active):
     """:func:`set_truth` without the neighbour list: store the truth, activity and finiteness
     (inactive or non-finite rows: inactive, truth 0)."""
-    n = truth.shape[1]
-    for i in range(n):
-        total = x[i] + y[i]
-        total += v[i]
-        total += a[i]
-        total += h[i]
-        total += w[i]
-        act = on[i] and math.isfinite(total)
-        if act:
-            truth[0, i] = x[i]
-            truth[1, i] = y[i]
-            truth[2, i] = v[i]
-            truth[3, i] = a[i]
-            truth[4, i] = h[i]
-            truth[5, i] = w[i]
-        else:
-            for f in range(6):
-                truth[f, i] = 0.0
-        active[i] = act
+    for i in range(truth.shape[1]):
+        _truth_row(i, x[i], y[i], v[i], a[i], h[i], w[i], on[i], truth, active)
+
+
+@numba.njit(cache=True)
+def lazy_truth_curvature(x, y, v, a, h, curvature, on, truth, active):
+    """:func:`lazy_truth` with the yaw rate computed as speed x path curvature
+    (:func:`cosim.dynamics.yaw_rate`, the same product) instead of passed in."""
+    for i in range(truth.shape[1]):
+        _truth_row(i, x[i], y[i], v[i], a[i], h[i], v[i] * curvature[i], on[i], truth, active)
+
+
+@numba.njit(cache=True, inline="always")
+def _truth_row(i, x, y, v, a, h, w, on, truth, active):
+    total = x + y
+    total += v
+    total += a
+    total += h
+    total += w
+    act = on and math.isfinite(total)
+    if act:
+        truth[0, i] = x
+        truth[1, i] = y
+        truth[2, i] = v
+        truth[3, i] = a
+        truth[4, i] = h
+        truth[5, i] = w
+    else:
+        for f in range(6):
+            truth[f, i] = 0.0
+    active[i] = act
 
 
 @numba.njit(cache=True)

@@ -675,6 +675,26 @@ class Radio:
                             _f64(heading, n), _f64(yaw_rate, n), np.ascontiguousarray(on),
                             self.truth, self.active)
 
+    def set_truth_curvature(self, t: float, x, y, speed, accel, heading, curvature,
+                            active) -> None:
+        """:meth:`set_truth` with the yaw rate given as the path ``curvature`` (1/m): yaw rate
+        = speed x curvature (:func:`cosim.dynamics.yaw_rate`); one kernel in the lazy
+        compiled radio (what the engine calls every step)."""
+        n = self.n
+        if not self._lazy_numba:
+            from cosim.dynamics import yaw_rate
+
+            return self.set_truth(t, x, y, speed, accel, heading,
+                                  yaw_rate(_f64(speed, n), _f64(curvature, n)), active)
+        on = np.asarray(active, dtype=np.bool_)
+        if on.shape != (n,):
+            on = np.broadcast_to(on, (n,))
+        self.t_truth = float(t)
+        _kernels.lazy_truth_curvature(_f64(x, n), _f64(y, n), _f64(speed, n), _f64(accel, n),
+                                      _f64(heading, n), _f64(curvature, n),
+                                      np.ascontiguousarray(on), self.truth, self.active)
+        return None
+
     def _batch_lazy_numba(self, j: int) -> None:
         """Lazy batch: buffers only (one kernel); a sampled batch also counts its links."""
         self.batches += 1

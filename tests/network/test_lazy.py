@@ -217,3 +217,29 @@ def test_gap_metric_counts_only_pairs_someone_tracks():
     radio.estimate(np.array([0]), np.array([1]), 3.0)
     g = radio.stats.gap_hist.sum()
     assert 0 < g <= radio.K - 1
+
+
+@pytest.mark.parametrize("reception", ["lazy", "eager"])
+@pytest.mark.parametrize("backend", ["numba", "numpy"])
+def test_set_truth_curvature_is_set_truth_with_speed_times_curvature(reception, backend):
+    n = 40
+    x, y, v, a, h, _, on = ring_truth(n, 2000.0, 3.0)
+    rng = np.random.default_rng(5)
+    curv = rng.normal(0.0, 0.01, n)
+    on = on.copy()
+    on[::7] = False
+    v = v.copy()
+    v[3] = np.nan  # a non-finite row is inactive
+    radios = []
+    for how in ("curvature", "yaw"):
+        radio = Radio(simpy.Environment(), RadioParams(reception=reception), n,
+                      np.random.default_rng(1), step=0.1, backend=backend)
+        if how == "curvature":
+            radio.set_truth_curvature(2.5, x, y, v, a, h, curv, on)
+        else:
+            radio.set_truth(2.5, x, y, v, a, h, v * curv, on)
+        radios.append(radio)
+    r1, r2 = radios
+    np.testing.assert_array_equal(r1.truth, r2.truth)
+    np.testing.assert_array_equal(r1.active, r2.active)
+    assert not r1.active[3] and r1.t_truth == r2.t_truth == 2.5
