@@ -389,15 +389,16 @@ class SumoBridge:
         rows = self._rows_buf[:m]
         if _k.parse_rows(np.frombuffer("".join(all_ids).encode(), np.uint8), rows) != m:
             rows = np.fromiter(map(self.row_of.__getitem__, all_ids), np.int64, m)
+        lanes = np.array(nonempty, np.int64)
+        n_in = np.array(counts, np.int64)
         if self.predict_positions and self.override:
             # dil: a vehicle that stayed on its lane moved exactly its commanded speed x TS;
             # SUMO is asked only for the others (new, lane or edge changed: ~0.3 % a step)
             pos = np.empty(m)
             need = self._need_buf[:m]
-            k = _k.predict_positions(rows, np.array(nonempty, np.int64),
-                                     np.array(counts, np.int64), self.state.active,
-                                     self.state.lane, self.state.pos, self.state.speed,
-                                     self._ts, PREDICT_MAX_SPEED, pos, need)
+            k = _k.predict_positions(rows, lanes, n_in, self.state.active, self.state.lane,
+                                     self.state.pos, self.state.speed, self._ts,
+                                     PREDICT_MAX_SPEED, pos, need)
             if k:
                 get_pos = self._get_pos
                 for q in need[:k].tolist():
@@ -428,8 +429,7 @@ class SumoBridge:
         # acceleration since the last read
         dt = max(self.dt, self.t - self._last_pull_t)
         self._last_pull_t = self.t
-        return (rows, np.array(nonempty, np.int64), np.array(counts, np.int64), pos, speed,
-                f_leader, f_gap, dt)
+        return rows, lanes, n_in, pos, speed, f_leader, f_gap, dt
 
     def pull(self) -> FleetState:
         """Read every vehicle's state into :attr:`state` (one pass of bulk getters).
