@@ -509,10 +509,10 @@ class Engine:
         else:  # a user's numpy algorithm
             alert_h = self.fcw_eval(rng_, vh, ah, est[2], est[3])
         ep = self.episodes
-        alert, new, accepted = fcw_finish(
+        ok, rows, accepted = fcw_finish(
             hosts, alert_h, valid, v, self._fcw_min_speed, t, ep.in_episode, ep.off_since,
             ep._threshold, self._alert_drivers, *self._alert_bf)
-        if alert.size != self.pop.n:
+        if not ok:
             raise IndexError(f"host rows must be in 0..{self.pop.n - 1}")
         if accepted.size:
             self.driver.alerted(accepted, t)
@@ -521,7 +521,6 @@ class Engine:
 
             radio.record_tracking_error(t, hosts, targets, st.x[targets], st.y[targets],
                                         v[targets], est=TrackEstimate(*est, valid))
-        rows = np.flatnonzero(new)
         if rows.size == 0:
             return
         pos = np.searchsorted(hosts, rows)

@@ -137,16 +137,26 @@ def _build_fcw(digest: int):
     @numba.njit(cache=True)
     def fcw_finish(hosts, alert_h, valid, v, min_speed, t, in_episode, off_since, threshold,
                    respond, b, f):
-        """host_alerts -> episode update -> (with ``respond``) the drivers' alert. Returns the
-        (n,) alert flags (empty when a host row is out of range), the (n,) new warnings and
-        the rows whose drivers accepted the alert."""
+        """host_alerts -> episode update -> (with ``respond``) the drivers' alert. Returns
+        whether the host rows were in range, the rows with a new warning (ascending) and the
+        rows whose drivers accepted the alert."""
         n = in_episode.size
+        none = np.zeros(0, np.int64)
         alert = host_alerts_kernel(n, hosts, alert_h, valid, v, min_speed)
         if alert.size != n:
-            return alert, alert, np.zeros(0, np.int64)
+            return False, none, none
         new = episodes_update_kernel(t, alert, in_episode, off_since, threshold)
+        k_new = 0
+        for r in range(n):
+            k_new += new[r]
+        new_rows = np.empty(k_new, np.int64)
+        k_new = 0
+        for r in range(n):
+            if new[r]:
+                new_rows[k_new] = r
+                k_new += 1
         if not respond:
-            return alert, new, np.zeros(0, np.int64)
+            return True, new_rows, none
         k = 0
         for r in range(n):
             k += alert[r]
@@ -160,7 +170,7 @@ def _build_fcw(digest: int):
         acc = driver_alert(rows, t, b, f, out)
         if digest < 0:
             acc = 0
-        return alert, new, out[:acc]
+        return True, new_rows, out[:acc]
 
     return fcw_prepare, fcw_finish
 

@@ -328,6 +328,7 @@ class Radio:
         self._fading2 = params.fading_range * params.fading_range
         self._cs = params.estimator == "constant_speed"
         self._lazy_numba = self.lazy and backend == "numba"
+        self._est_static: tuple | None = None  # estimate_kernel_args' fixed part
         if self._lazy_numba:
             self.set_truth = self._set_truth_lazy_numba  # type: ignore[method-assign]
             self.estimate = self._estimate_lazy_numba  # type: ignore[method-assign]
@@ -741,13 +742,16 @@ class Radio:
         their own (the engine's fused FCW step); None for the eager or numpy radio."""
         if not self._lazy_numba:
             return None
-        p = self.params
-        st = self.stats
-        return (self.batches - 1, self.sub, self.sub_index, self._ring, self._ring_on,
-                self._ring_j, self._seed, self._comm2, p.per, self._nakagami, self._fading2,
-                self._pairs, st.gap_hist, st.n_gap, self.phase, self.buf, self.buf_tref,
-                self.buf_slot, self.length, p.period, self.t0, p.track_timeout, self._cs,
-                p.max_curvature)
+        static = self._est_static
+        if static is None:  # everything but the batch count is fixed after __init__
+            p = self.params
+            st = self.stats
+            static = self._est_static = (
+                self.sub, self.sub_index, self._ring, self._ring_on, self._ring_j, self._seed,
+                self._comm2, p.per, self._nakagami, self._fading2, self._pairs, st.gap_hist,
+                st.n_gap, self.phase, self.buf, self.buf_tref, self.buf_slot, self.length,
+                p.period, self.t0, p.track_timeout, self._cs, p.max_curvature)
+        return (self.batches - 1, *static)
 
     def _estimate_lazy_numba(self, hosts: np.ndarray, targets: np.ndarray,
                              t: float) -> TrackEstimate:
