@@ -95,6 +95,21 @@ def observe_prep(active, wrecked, on, accel, ring_row):
         ring_row[r] = accel[r]
 
 
+@numba.njit(cache=True, inline="always")
+def _rows_of(mask):
+    """np.flatnonzero of a bool array, as int64."""
+    k = 0
+    for r in range(mask.size):
+        k += mask[r]
+    rows = np.empty(k, np.int64)
+    k = 0
+    for r in range(mask.size):
+        if mask[r]:
+            rows[k] = r
+            k += 1
+    return rows
+
+
 def _build_fcw(digest: int):
     # the kernels it calls are module globals, not locals: a closure cell holding a numba
     # dispatcher would put the dispatcher's per-process id into the cache key (a recompile,
@@ -145,28 +160,11 @@ def _build_fcw(digest: int):
         alert = host_alerts_kernel(n, hosts, alert_h, valid, v, min_speed)
         if alert.size != n:
             return False, none, none
-        new = episodes_update_kernel(t, alert, in_episode, off_since, threshold)
-        k_new = 0
-        for r in range(n):
-            k_new += new[r]
-        new_rows = np.empty(k_new, np.int64)
-        k_new = 0
-        for r in range(n):
-            if new[r]:
-                new_rows[k_new] = r
-                k_new += 1
+        new_rows = _rows_of(episodes_update_kernel(t, alert, in_episode, off_since, threshold))
         if not respond:
             return True, new_rows, none
-        k = 0
-        for r in range(n):
-            k += alert[r]
-        rows = np.empty(k, np.int64)
-        k = 0
-        for r in range(n):
-            if alert[r]:
-                rows[k] = r
-                k += 1
-        out = np.empty(k, np.int64)
+        rows = _rows_of(alert)
+        out = np.empty(rows.size, np.int64)
         acc = driver_alert(rows, t, b, f, out)
         if digest < 0:
             acc = 0

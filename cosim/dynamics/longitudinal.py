@@ -285,18 +285,28 @@ def _road(params: VehicleParams, grade, n: int) -> np.ndarray:
     return road
 
 
+def _checked_tables(params: VehicleParams, dt: float) -> SimpleNamespace:
+    """The kernel tables of ``params`` (built on first use), after checking ``dt``."""
+    if not dt > 0:
+        raise ValueError(f"dt = {dt!r} is invalid: must be > 0 s")
+    try:
+        return params._tables.kernel
+    except AttributeError:
+        return _kernel_tables(params)
+
+
+def _default_substeps(kt: SimpleNamespace, dt: float) -> int:
+    """Explicit-Euler sub-steps of a ``dt`` step: ceil(dt / max_substep)."""
+    return kt.substeps if dt == 0.1 else max(1, math.ceil(dt / kt.max_substep - 1e-9))
+
+
 def kernel_args(params: VehicleParams, dt: float, n: int) -> tuple:
     """What :func:`step` passes :func:`cosim.dynamics._kernels.step_kernel` after the state
     and the pedal, for ``n`` vehicles on level road and the default sub-steps:
     ``(h, substeps, road, gtab, ttab, btab, coef, work)`` (for callers that run the kernel
     themselves, such as the engine's fused step)."""
-    if not dt > 0:
-        raise ValueError(f"dt = {dt!r} is invalid: must be > 0 s")
-    try:
-        kt = params._tables.kernel
-    except AttributeError:
-        kt = _kernel_tables(params)
-    substeps = kt.substeps if dt == 0.1 else max(1, math.ceil(dt / kt.max_substep - 1e-9))
+    kt = _checked_tables(params, dt)
+    substeps = _default_substeps(kt, dt)
     if kt.work.shape[1] < n:
         kt.work = np.empty((5, 2 * n))
     return (dt / substeps, substeps, kt.level, kt.gtab, kt.ttab, kt.btab, kt.coef, kt.work)
@@ -339,14 +349,9 @@ def step(
     DynamicsState
         The state after ``dt`` (``out`` if given).
     """
-    if not dt > 0:
-        raise ValueError(f"dt = {dt!r} is invalid: must be > 0 s")
-    try:
-        kt = params._tables.kernel
-    except AttributeError:
-        kt = _kernel_tables(params)
+    kt = _checked_tables(params, dt)
     if substeps is None:
-        substeps = kt.substeps if dt == 0.1 else max(1, math.ceil(dt / kt.max_substep - 1e-9))
+        substeps = _default_substeps(kt, dt)
     elif substeps < 1:
         raise ValueError(f"substeps = {substeps!r} is invalid: must be an integer >= 1")
     speed = state.speed

@@ -99,7 +99,7 @@ class Aftermath:
         waiting = np.flatnonzero(self.reinsert_at <= t + 1e-9)
         if waiting.size and t + 1e-9 >= self._next_try:
             self._next_try = t + self.retry_every
-            gaps = self.bridge.free_gaps()
+            gaps = self.bridge.free_gaps(self.reinsert_gap)  # only gaps _spot can use
             for r in waiting:
                 spot = self._spot(int(r), gaps)
                 if spot is None:
@@ -108,11 +108,11 @@ class Aftermath:
                 self.bridge.insert(int(r), lane, pos, speed)
                 self.reinsert_at[r] = np.inf
                 back.append(int(r))
-                gaps = self.bridge.free_gaps()
+                gaps = self.bridge.free_gaps(self.reinsert_gap)
         self.reinserted_total += len(back)
-        self._next = min(self.clear_at.min(), self.reinsert_at.min())
-        if np.isfinite(self.reinsert_at).any():
-            self._next = t  # someone is waiting for a gap: look again next step
+        # the next time there is work: a wreck to clear, or a look for a gap for someone
+        # waiting (not before the next try: until then update() would find nothing to do)
+        self._next = min(self.clear_at.min(), max(self.reinsert_at.min(), self._next_try))
         return due, np.asarray(back, dtype=np.int64)
 
     def secure_gap(self, row: int, v: float, leader: int, v_leader: float) -> float:

@@ -247,7 +247,8 @@ class SumoBridge:
             nxt = self.succ.get(e, [])
             if not nxt:
                 break
-            e = nxt[int(self.rng.integers(len(nxt)))]
+            # a single successor draws nothing (rng.integers(1) consumes no random bits either)
+            e = nxt[int(self.rng.integers(len(nxt)))] if len(nxt) > 1 else nxt[0]
             route.append(e)
         return route
 
@@ -329,14 +330,59 @@ class SumoBridge:
             st.gap[row] = np.inf
             st.leader_speed[row] = np.nan
 
-    def free_gaps(self) -> list[tuple[int, float, float, float, float]]:
+    def free_gaps(self, min_size: float = -np.inf) -> list[tuple[int, float, float, int, int]]:
         """Free gaps within lanes, largest first: (lane, back m, front m, row behind, row ahead).
 
         ``back`` is the front bumper of the vehicle behind (or the lane start), ``front`` the
         rear bumper of the vehicle ahead (or the lane end); rows are -1 where the gap is open
-        at a lane end. Wrecks, pending insertions and active
-        vehicles all bound gaps. Used to re-insert crashed drivers.
+        at a lane end. Wrecks, pending insertions and active vehicles all bound gaps (overlaps
+        give negative sizes). Only gaps of at least ``min_size`` m are listed; equal sizes keep
+        lane order, then position. Used to re-insert crashed drivers.
         """
+        st = self.state
+        act = np.flatnonzero((st.active | st.pending) & (st.lane >= 0))
+        lanes = self._drive_lanes
+        on = act[np.isin(st.lane[act], lanes)]
+        # vehicles by (lane in _drive_lanes order, position); one gap before each and one at
+        # the end of every lane
+        lane_rank = np.empty(int(self.lanes.length.size), np.int64)
+        lane_rank[lanes] = np.arange(lanes.size)
+        rank = lane_rank[st.lane[on]]
+        order = on[np.lexsort((st.pos[on], rank))]
+        rank = lane_rank[st.lane[order]]
+        fronts = st.pos[order]
+        rears = fronts - self._length[order]
+        first = np.ones(order.size, bool)  # first vehicle of its lane
+        first[1:] = rank[1:] != rank[:-1]
+        last = np.ones(order.size, bool)
+        last[:-1] = rank[1:] != rank[:-1]
+        # the gap behind each vehicle, then the end gap of each occupied lane, then empty lanes
+        lo_b = np.where(first, 0.0, np.concatenate([[0.0], fronts[:-1]]))
+        behind = np.where(first, -1, np.concatenate([[-1], order[:-1]]))
+        lengths = self.lanes.length[lanes]
+        occupied = np.zeros(lanes.size, bool)
+        occupied[rank] = True
+        g_lane = np.concatenate([lanes[rank], lanes[rank[last]], lanes[~occupied]])
+        g_lo = np.concatenate([lo_b, fronts[last], np.zeros(int((~occupied).sum()))])
+        g_hi = np.concatenate([rears, lengths[rank[last]], lengths[~occupied]])
+        g_behind = np.concatenate([behind, order[last], np.full(int((~occupied).sum()), -1)])
+        g_ahead = np.concatenate([order, np.full(int(last.sum()), -1),
+                                  np.full(int((~occupied).sum()), -1)])
+        # the list order of the per-lane construction: lane rank, then position within it
+        g_rank = np.concatenate([rank, rank[last], np.flatnonzero(~occupied)])
+        g_seq = np.concatenate([np.arange(order.size) - np.maximum.accumulate(
+            np.where(first, np.arange(order.size), 0)), np.full(int(last.sum()), 10**9),
+            np.zeros(int((~occupied).sum()), np.int64)])
+        base = np.lexsort((g_seq, g_rank))
+        size = g_hi[base] - g_lo[base]
+        keep = base[size >= min_size]
+        keep = keep[np.argsort(-(g_hi[keep] - g_lo[keep]), kind="stable")]
+        return [(int(g_lane[i]), float(g_lo[i]), float(g_hi[i]), int(g_behind[i]),
+                 int(g_ahead[i])) for i in keep]
+
+    def free_gaps_reference(self) -> list[tuple[int, float, float, float, float]]:
+        """The per-lane loop :meth:`free_gaps` replaces (the tests compare the two); empty
+        lanes have NaN neighbours here, -1 there."""
         st = self.state
         act = np.flatnonzero((st.active | st.pending) & (st.lane >= 0))
         out = []
@@ -511,16 +557,23 @@ class SumoBridge:
         self.t = self.sim.getTime()
         st = self.state
         out = []
+        wrecked = st.wrecked
         for c in self.sim.getCollisions():
             a, b = self.row_of.get(c.collider), self.row_of.get(c.victim)
-            if a is None or b is None:
-                continue
+            if a is None or b is None or (wrecked[a] and wrecked[b]):
+                continue  # (SUMO reports two wrecks in contact every step: nothing new)
             out.append(Collision(self.t, a, b, c.colliderSpeed, c.victimSpeed, c.lane, c.pos, c.type))
         if _k.any_true(st.pending):
             # an insertion SUMO gave up on (e.g. "slow lane ahead"): the driver waits again
-            known = set(self.sim.getPendingVehicles()) | set(self.v.getIDList())
+            known = set(self.sim.getPendingVehicles())
+            on_net = None  # SUMO's vehicle list, read only if a pending id is not pending there
             for row in np.flatnonzero(st.pending):
                 vid = self.ids[row]
+                if vid not in known:
+                    if on_net is None:
+                        on_net = set(self.v.getIDList())
+                    if vid in on_net:
+                        known.add(vid)
                 stuck = self.t - self._pending_since[row] > self.pending_timeout
                 if stuck and vid in known:
                     # SUMO keeps refusing it here: take it back and try another gap

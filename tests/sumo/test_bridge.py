@@ -170,3 +170,31 @@ def test_any_network_netgenerate_grid(tmp_path):
     assert res.summary["active_at_end"] + res.summary["waiting_for_reinsertion"] == 60
     # vehicles kept circulating: every driver moved, nobody got stuck at a route end
     assert (res.vehicles["distance"] > 100).all()
+
+
+def test_free_gaps_equals_the_per_lane_reference_during_crashes():
+    """free_gaps (vectorised, filtered) against the per-lane loop it replaced, at every
+    re-insertion look of a crash-heavy run (wrecks overlapping, pending insertions)."""
+    import numpy as np
+
+    from cosim.engine import Engine
+    from cosim.scenario import load_scenario
+
+    eng = Engine(load_scenario(overrides={"driver.distracted_fraction": 0.2, "duration": 120.0}),
+                 progress=False)
+    b = eng.bridge
+    orig = b.free_gaps
+    seen = []
+
+    def checked(min_size=-np.inf):
+        got = orig()
+        ref = [(lane, lo, hi, -1 if bh != bh else int(bh), -1 if ah != ah else int(ah))
+               for lane, lo, hi, bh, ah in b.free_gaps_reference()]
+        assert got == ref
+        assert orig(60.0) == [g for g in got if g[2] - g[1] >= 60.0]
+        seen.append(any(g[2] < g[1] for g in got))  # overlaps (negative sizes) included
+        return orig(min_size)
+
+    b.free_gaps = checked
+    res = eng.run()
+    assert len(seen) > 20 and res.summary["reinserted"] > 0
