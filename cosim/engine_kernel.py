@@ -4,17 +4,17 @@ A dil step does, between reading SUMO and commanding it, four compiled stages: t
 fleet update (:func:`cosim.sumo_bridge._kernels.pull_update`), the drivers
 (:func:`cosim.driver._kernels.driver_step`), the vehicles
 (:func:`cosim.dynamics._kernels.step_kernel`) and the choice of speeds to send
-(:func:`cosim.sumo_bridge._kernels.push_select`). Called one by one from Python, their
-wrappers, argument checks and dispatches cost ~35 us a step inside a run (each call meets
-caches that SUMO's own step has just evicted), against ~10 us for the arithmetic.
-:func:`dil_step` runs the same four kernels, in the same order on the same arrays, in one call;
-the engine uses it whenever no row is scripted. The results are bit for bit those of the staged
-path (``tests/test_engine_kernel.py`` runs both).
+(:func:`cosim.sumo_bridge._kernels.push_select`). :func:`dil_step` runs the same four
+kernels, in the same order on the same arrays, in one call (the Python wrappers, argument
+checks and four dispatches go): 24 us a step inside a run, 19 warm; end to end about 14 us a
+step less than calling them one by one (``bench_modes.py --modes dil,dil/staged``). The engine
+uses it whenever no row is scripted. The results are bit for bit those of the staged path
+(``tests/sumo/test_engine_kernel.py`` runs both).
 
 The FCW step is fused the same way, in two calls around the algorithm (which may be a
 user's numpy function): :func:`fcw_prepare` (hosts, the lazy radio's estimates, ranges) and
-:func:`fcw_finish` (alert flags, warning episodes, the drivers' alerts); with the radio's
-estimate they replace ~12 Python-level operations a step (~45 us inside a run).
+:func:`fcw_finish` (alert flags, warning episodes, the drivers' alerts) replace ~12
+Python-level operations a step.
 
 numba's on-disk cache keys a function on its own file only, not on the functions it calls in
 other files: a change to one of the kernels they call would leave a stale compiled fused kernel

@@ -1,11 +1,14 @@
 """The bulk libsumo bridge: start SUMO, insert and keep the fleet, read and write all vehicles.
 
 This package is the only code that imports libsumo / traci / sumolib. Per step it makes the
-fewest per-vehicle calls the API allows (measured in benchmarks/bench_bridge.py; with libsumo
-plain getters beat subscriptions, PERFORMANCE.md):
+fewest per-vehicle calls the API allows (with libsumo plain getters beat subscriptions,
+PERFORMANCE.md; ``benchmarks/profile_step.py`` times them inside a run):
 
 - ``lane.getLastStepVehicleIDs`` per lane: which vehicles are where, in lane order (a few us);
-- ``vehicle.getLanePosition`` per vehicle (and ``getSpeed`` in cfm mode, where SUMO moves them);
+- ``vehicle.getLanePosition`` per vehicle in cfm mode (with ``getSpeed``: SUMO moves them); in
+  dil mode only for vehicles that are new or changed lane or edge since the last read, the
+  others moved exactly their commanded speed x TS along their lane (SUMO's Euler update in
+  speed mode 32; :func:`_kernels.predict_positions`, checked bit for bit by the tests);
 - ``vehicle.getLeader`` only for the front-most vehicle of each occupied lane, whose leader is on
   another lane; every other leader is the next vehicle in its lane's order (numpy);
 - x, y, heading and curvature from the static lane shapes (:mod:`.geometry`), acceleration as the
