@@ -103,6 +103,9 @@ def main() -> None:
                     help="comma-separated: cfm, dil, dil+radio, dil+camp, cfm+nhtsa-early, ...")
     ap.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
                     help="scenario override for every run (TOML value)")
+    ap.add_argument("--stat", choices=("median", "min"), default="median",
+                    help="how repeats are summarised (min: the least disturbed run of each; "
+                         "these runs are deterministic, noise only ever adds time)")
     args = ap.parse_args()
     sc = base_scenario(args.duration, args.set)
     modes = [m for m in args.modes.split(",") if m]
@@ -111,13 +114,14 @@ def main() -> None:
         times["plain SUMO"].append(plain_sumo(sc))
         for m in modes:
             times[m].append(cosim_mode(sc, m))
-    base = statistics.median(times["plain SUMO"])
+    stat = statistics.median if args.stat == "median" else min
+    base = stat(times["plain SUMO"])
     steps = int(round(sc.duration / sc.step_length))
     print(f"{sc.fleet.vehicles} vehicles, {sc.duration:.0f} s simulated ({steps} steps), "
-          f"overrides {args.set}, median of {args.repeat}")
+          f"overrides {args.set}, {args.stat} of {args.repeat}")
     print(f"{'run':<22} {'wall s':>8} {'us/step':>9} {'ratio':>7}")
     for name, ts in times.items():
-        med = statistics.median(ts)
+        med = stat(ts)
         print(f"{name:<22} {med:8.2f} {med / steps * 1e6:9.0f} {med / base:7.2f}")
 
 

@@ -26,7 +26,14 @@ import simpy
 from cosim import __version__
 from cosim.driver._kernels import stamp_where
 from cosim.driver.population import CLASSES, Population, sample_population
-from cosim.engine_kernel import dil_step, fcw_finish, fcw_prepare, observe_prep
+from cosim.engine_kernel import (
+    BUILTIN,
+    dil_step,
+    fcw_finish,
+    fcw_prepare,
+    fcw_step,
+    observe_prep,
+)
 from cosim.fcw import host_alerts, rear_range
 from cosim.metrics import headway_and_ttc
 from cosim.scenario import Scenario, dump_scenario, validate_network
@@ -148,7 +155,11 @@ class Engine:
         self._fcw_fused = None
         if self.fcw_on and self.radio.estimate_kernel_args() is not None:
             g = getattr(self.fcw_eval, "bound", None)
-            self._fcw_fused = (getattr(g, "kernel", None), getattr(g, "scalars", ()))
+            kernel, scalars = getattr(g, "kernel", None), getattr(g, "scalars", ())
+            # a built-in compiled twin runs inside fcw_step (by code, scalars as floats)
+            code = BUILTIN.get(kernel, -1) if kernel is not None else -1
+            self._fcw_fused = (kernel, scalars, code,
+                               np.array([float(x) for x in scalars], np.float64))
         self._fcw_min_speed = float(sc.fcw.min_speed)
         self._alert_drivers = sc.mode == "dil" and sc.fcw.driver_response
         # the driver model's bool and float state matrices, which the fused FCW step's alert
@@ -499,19 +510,26 @@ class Engine:
         st = self.bridge.state
         t = self.t
         radio = self.radio
-        kernel, scalars = self._fcw_fused
-        bad, hosts, targets, est, valid, rng_, vh, ah = fcw_prepare(
-            on, st.leader, v, a, st.x, st.y, t, *radio.estimate_kernel_args())
+        kernel, scalars, code, par = self._fcw_fused
+        ep = self.episodes
+        if code >= 0:  # a built-in algorithm: the whole step in one call
+            bad, hosts, targets, est, valid, rng_, ok, rows, accepted = fcw_step(
+                code, par, self._fcw_min_speed, ep.in_episode, ep.off_since, ep._threshold,
+                self._alert_drivers, *self._alert_bf, on, st.leader, v, a, st.x, st.y, t,
+                *radio.estimate_kernel_args())
+        else:
+            bad, hosts, targets, est, valid, rng_, vh, ah = fcw_prepare(
+                on, st.leader, v, a, st.x, st.y, t, *radio.estimate_kernel_args())
+            if bad < 0:
+                if kernel is not None:  # a user's compiled twin
+                    alert_h = kernel(rng_, vh, ah, est[2], est[3], *scalars)
+                else:  # a user's numpy algorithm
+                    alert_h = self.fcw_eval(rng_, vh, ah, est[2], est[3])
+                ok, rows, accepted = fcw_finish(
+                    hosts, alert_h, valid, v, self._fcw_min_speed, t, ep.in_episode,
+                    ep.off_since, ep._threshold, self._alert_drivers, *self._alert_bf)
         if bad >= 0:
             raise IndexError(f"host {hosts[bad]} / target {targets[bad]} out of range")
-        if kernel is not None:
-            alert_h = kernel(rng_, vh, ah, est[2], est[3], *scalars)
-        else:  # a user's numpy algorithm
-            alert_h = self.fcw_eval(rng_, vh, ah, est[2], est[3])
-        ep = self.episodes
-        ok, rows, accepted = fcw_finish(
-            hosts, alert_h, valid, v, self._fcw_min_speed, t, ep.in_episode, ep.off_since,
-            ep._threshold, self._alert_drivers, *self._alert_bf)
         if not ok:
             raise IndexError(f"host rows must be in 0..{self.pop.n - 1}")
         if accepted.size:

@@ -11,10 +11,11 @@ step less than calling them one by one (``bench_modes.py --modes dil,dil/staged`
 uses it whenever no row is scripted. The results are bit for bit those of the staged path
 (``tests/sumo/test_engine_kernel.py`` runs both).
 
-The FCW step is fused the same way, in two calls around the algorithm (which may be a
-user's numpy function): :func:`fcw_prepare` (hosts, the lazy radio's estimates, ranges) and
-:func:`fcw_finish` (alert flags, warning episodes, the drivers' alerts) replace ~12
-Python-level operations a step.
+The FCW step is fused the same way: :func:`fcw_step` (hosts, the lazy radio's estimates,
+ranges, a built-in algorithm, alert flags, warning episodes, the drivers' alerts) in one call;
+for an algorithm without a built-in compiled twin (a user's numpy function or kernel) two calls
+around it, :func:`fcw_prepare` and :func:`fcw_finish`. They replace ~12 Python-level operations
+a step.
 
 numba's on-disk cache keys a function on its own file only, not on the functions it calls in
 other files: a change to one of the kernels they call would leave a stale compiled fused kernel
@@ -36,7 +37,17 @@ from cosim.driver._kernels import B_DISTRACTED, F_PEDAL, driver_alert, driver_st
 from cosim.dynamics import _kernels as _yk
 from cosim.dynamics._kernels import step_kernel
 from cosim.fcw import _kernels as _fk
-from cosim.fcw._kernels import episodes_update_kernel, host_alerts_kernel, rear_range_kernel
+from cosim.fcw._kernels import (
+    camp_kernel,
+    episodes_update_kernel,
+    honda_kernel,
+    host_alerts_kernel,
+    knipling_kernel,
+    mazda_kernel,
+    nhtsa_kernel,
+    nhtsa_level_kernel,
+    rear_range_kernel,
+)
 from cosim.network import _kernels as _nk
 from cosim.network._kernels import estimate_lazy
 from cosim.sumo_bridge import _kernels as _bk
@@ -110,8 +121,77 @@ def _rows_of(mask):
     return rows
 
 
+@numba.njit(cache=True)
+def _prepare(on, leader, v, a, x, y, t, jlast, sub, sub_index, ring, ring_on, ring_j, seed,
+             comm2, per, nakagami, fading2, pairs, gap_hist, n_gap, phase, buf, buf_tref,
+             buf_slot, length, period, t0, timeout, constant_speed, max_curvature):
+    n = on.size
+    hosts = np.empty(n, np.int64)
+    m = 0
+    for r in range(n):
+        if on[r] and leader[r] >= 0:
+            hosts[m] = r
+            m += 1
+    hosts = hosts[:m]
+    targets = np.empty(m, np.int64)
+    vh = np.empty(m)
+    ah = np.empty(m)
+    for q in range(m):
+        targets[q] = leader[hosts[q]]
+        vh[q] = v[hosts[q]]
+        ah[q] = a[hosts[q]]
+    est = np.empty((8, m))
+    valid = np.empty(m, np.bool_)
+    bad = estimate_lazy(hosts, targets, t, jlast, sub, sub_index, ring, ring_on, ring_j, seed,
+                        comm2, per, nakagami, fading2, pairs, gap_hist, n_gap, phase, buf,
+                        buf_tref, buf_slot, length, period, t0, timeout, constant_speed,
+                        max_curvature, est, valid)
+    rng = rear_range_kernel(est[0], est[1], est[6], est[4], x, y, hosts)
+    return bad, hosts, targets, est, valid, rng, vh, ah
+
+
+@numba.njit(cache=True)
+def _finish(hosts, alert_h, valid, v, min_speed, t, in_episode, off_since, threshold, respond,
+            b, f):
+    n = in_episode.size
+    none = np.zeros(0, np.int64)
+    alert = host_alerts_kernel(n, hosts, alert_h, valid, v, min_speed)
+    if alert.size != n:
+        return False, none, none
+    new_rows = _rows_of(episodes_update_kernel(t, alert, in_episode, off_since, threshold))
+    if not respond:
+        return True, new_rows, none
+    rows = _rows_of(alert)
+    out = np.empty(rows.size, np.int64)
+    acc = driver_alert(rows, t, b, f, out)
+    return True, new_rows, out[:acc]
+
+
+@numba.njit(cache=True)
+def _builtin_alert(code, par, R, vF, aF, vL, aL):
+    """The built-in algorithm ``code`` (:data:`BUILTIN`) with its scalars ``par``."""
+    if code == 0:
+        return camp_kernel(R, vF, aF, vL, aL, par[0], par[1] != 0.0, par[2], par[3])
+    if code == 1:
+        return nhtsa_kernel(R, vF, aF, vL, aL, par[0], par[1], par[2], par[3], par[4], par[5])
+    if code == 2:
+        lev = nhtsa_level_kernel(R, vF, aF, vL, aL, par[0], par[1], par[2], par[3], par[4],
+                                 par[5], par[6], par[7])
+        return lev > 0
+    if code == 3:
+        return knipling_kernel(R, vF, aF, vL, aL, par[0], par[1], par[2], par[3], par[4])
+    if code == 4:
+        return honda_kernel(R, vF, aF, vL, aL, par[0], par[1])
+    return mazda_kernel(R, vF, aF, vL, aL, par[0], par[1], par[2], par[3], par[4])
+
+
+BUILTIN = {camp_kernel: 0, nhtsa_kernel: 1, nhtsa_level_kernel: 2, knipling_kernel: 3,
+           honda_kernel: 4, mazda_kernel: 5}
+"""The compiled twins :func:`fcw_step` runs itself, by code (their scalars as a float array)."""
+
+
 def _build_fcw(digest: int):
-    # the kernels it calls are module globals, not locals: a closure cell holding a numba
+    # the kernels they call are module globals, not locals: a closure cell holding a numba
     # dispatcher would put the dispatcher's per-process id into the cache key (a recompile,
     # ~1 s, in every process); only the digest may be a cell
     @numba.njit(cache=True)
@@ -123,28 +203,10 @@ def _build_fcw(digest: int):
         leaders), the lazy radio's estimates (8, m) (TrackEstimate's fields) and validity,
         the range to the estimated rear bumper and the host's own speed and acceleration.
         ``bad`` is estimate_lazy's (>= 0: a row out of range)."""
-        n = on.size
-        hosts = np.empty(n, np.int64)
-        m = 0
-        for r in range(n):
-            if on[r] and leader[r] >= 0:
-                hosts[m] = r
-                m += 1
-        hosts = hosts[:m]
-        targets = np.empty(m, np.int64)
-        vh = np.empty(m)
-        ah = np.empty(m)
-        for q in range(m):
-            targets[q] = leader[hosts[q]]
-            vh[q] = v[hosts[q]]
-            ah[q] = a[hosts[q]]
-        est = np.empty((8, m))
-        valid = np.empty(m, np.bool_)
-        bad = estimate_lazy(hosts, targets, t, jlast, sub, sub_index, ring, ring_on, ring_j,
-                            seed, comm2, per, nakagami, fading2, pairs, gap_hist, n_gap, phase,
-                            buf, buf_tref, buf_slot, length, period, t0, timeout,
-                            constant_speed, max_curvature, est, valid)
-        rng = rear_range_kernel(est[0], est[1], est[6], est[4], x, y, hosts)
+        bad, hosts, targets, est, valid, rng, vh, ah = _prepare(
+            on, leader, v, a, x, y, t, jlast, sub, sub_index, ring, ring_on, ring_j, seed,
+            comm2, per, nakagami, fading2, pairs, gap_hist, n_gap, phase, buf, buf_tref,
+            buf_slot, length, period, t0, timeout, constant_speed, max_curvature)
         if digest < 0:  # never; the digest in the closure is in numba's cache key
             bad = -2
         return bad, hosts, targets, est, valid, rng, vh, ah
@@ -155,22 +217,33 @@ def _build_fcw(digest: int):
         """host_alerts -> episode update -> (with ``respond``) the drivers' alert. Returns
         whether the host rows were in range, the rows with a new warning (ascending) and the
         rows whose drivers accepted the alert."""
-        n = in_episode.size
-        none = np.zeros(0, np.int64)
-        alert = host_alerts_kernel(n, hosts, alert_h, valid, v, min_speed)
-        if alert.size != n:
-            return False, none, none
-        new_rows = _rows_of(episodes_update_kernel(t, alert, in_episode, off_since, threshold))
-        if not respond:
-            return True, new_rows, none
-        rows = _rows_of(alert)
-        out = np.empty(rows.size, np.int64)
-        acc = driver_alert(rows, t, b, f, out)
+        ok, new_rows, accepted = _finish(hosts, alert_h, valid, v, min_speed, t, in_episode,
+                                         off_since, threshold, respond, b, f)
         if digest < 0:
-            acc = 0
-        return True, new_rows, out[:acc]
+            ok = False
+        return ok, new_rows, accepted
 
-    return fcw_prepare, fcw_finish
+    @numba.njit(cache=True)
+    def fcw_step(code, par, min_speed, in_episode, off_since, threshold, respond, b, f, on,
+                 leader, v, a, x, y, t, jlast, sub, sub_index, ring, ring_on, ring_j, seed,
+                 comm2, per, nakagami, fading2, pairs, gap_hist, n_gap, phase, buf, buf_tref,
+                 buf_slot, length, period, t0, timeout, constant_speed, max_curvature):
+        """fcw_prepare -> the built-in algorithm ``code`` -> fcw_finish in one call. Returns
+        fcw_prepare's ``bad, hosts, targets, est, valid, rng`` and fcw_finish's ``ok,
+        new_rows, accepted``."""
+        bad, hosts, targets, est, valid, rng, vh, ah = _prepare(
+            on, leader, v, a, x, y, t, jlast, sub, sub_index, ring, ring_on, ring_j, seed,
+            comm2, per, nakagami, fading2, pairs, gap_hist, n_gap, phase, buf, buf_tref,
+            buf_slot, length, period, t0, timeout, constant_speed, max_curvature)
+        if bad >= 0 or digest < 0:
+            none = np.zeros(0, np.int64)
+            return bad, hosts, targets, est, valid, rng, True, none, none
+        alert_h = _builtin_alert(code, par, rng, vh, ah, est[2], est[3])
+        ok, new_rows, accepted = _finish(hosts, alert_h, valid, v, min_speed, t, in_episode,
+                                         off_since, threshold, respond, b, f)
+        return bad, hosts, targets, est, valid, rng, ok, new_rows, accepted
+
+    return fcw_prepare, fcw_finish, fcw_step
 
 
-fcw_prepare, fcw_finish = _build_fcw(_DIGEST)
+fcw_prepare, fcw_finish, fcw_step = _build_fcw(_DIGEST)
