@@ -443,8 +443,8 @@ class Engine:
             self.smooth.add(a, on, self._cls64)
         sample = k % self._thw_every == 0
         every_row = sample or self.warnings.n_open
-        if not (every_row or self.fcw_on):
-            return  # nothing below needs this step
+        if not (every_row or self.radio_on):
+            return  # nothing below needs this step (the radio needs its truth every step)
         thw = ttc_true = None  # without samples or open warnings: only new warnings need them
         if every_row:
             thw, ttc_true = headway_and_ttc(st.gap, v, st.leader_speed, where=on)

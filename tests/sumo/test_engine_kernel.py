@@ -89,3 +89,21 @@ def test_predicted_lane_positions_are_sumos_exactly():
     for name in ("pos", "lane", "gap", "leader"):
         np.testing.assert_array_equal(getattr(e1.bridge.state, name),
                                       getattr(e2.bridge.state, name))
+
+
+def test_radio_alone_gets_its_truth_every_step():
+    """radio.always_on without FCW: the BSMs are built from this step's truth (the observer
+    once refreshed it only on the headway sampling steps, once a second)."""
+    sc = load_scenario(overrides={"radio.always_on": True, "duration": 3.0})
+    eng = Engine(sc, progress=False)
+    stamps = []
+    orig = eng.radio.set_truth_curvature
+
+    def spy(t, *args):
+        stamps.append(t)
+        return orig(t, *args)
+
+    eng.radio.set_truth_curvature = spy
+    eng.run()
+    assert len(stamps) == eng.steps_done == 30
+    assert eng.radio.t_truth == pytest.approx(eng.t)
