@@ -546,14 +546,9 @@ class Radio:
         active: np.ndarray,
     ) -> None:
         """:meth:`set_truth` in one kernel, which also range-tests the pairs of the next batch."""
-        n = self.n
-        on = np.asarray(active, dtype=np.bool_)
-        if on.shape != (n,):
-            on = np.broadcast_to(on, (n,))
-        self.t_truth = float(t)
         m = _kernels.set_truth(
-            _f64(x, n), _f64(y, n), _f64(speed, n), _f64(accel, n), _f64(heading, n),
-            _f64(yaw_rate, n), np.ascontiguousarray(on), self.sub_index, self.truth,
+            *self._truth_inputs(t, x, y, speed, accel, heading, yaw_rate, active),
+            self.sub_index, self.truth,
             self.active, self._n_snd_sub, self._rebuild, self._xb, self._yb, self._active_b,
             self._half2, self._pa, self._pb, self._comm2, self._in_a, self._in_b, self._in_d2)
         if m < 0:
@@ -667,14 +662,19 @@ class Radio:
         active: np.ndarray,
     ) -> None:
         """:meth:`set_truth` in one kernel (lazy: no neighbour list, no range test)."""
+        _kernels.lazy_truth(*self._truth_inputs(t, x, y, speed, accel, heading, yaw_rate, active),
+                            self.truth, self.active)
+
+    def _truth_inputs(self, t, x, y, speed, accel, heading, w, active) -> tuple:
+        """The compiled truth kernels' inputs, (n,) float64 and bool arrays (the engine's pass
+        through unconverted); records ``t`` as the truth's time."""
         n = self.n
         on = np.asarray(active, dtype=np.bool_)
         if on.shape != (n,):
             on = np.broadcast_to(on, (n,))
         self.t_truth = float(t)
-        _kernels.lazy_truth(_f64(x, n), _f64(y, n), _f64(speed, n), _f64(accel, n),
-                            _f64(heading, n), _f64(yaw_rate, n), np.ascontiguousarray(on),
-                            self.truth, self.active)
+        return (_f64(x, n), _f64(y, n), _f64(speed, n), _f64(accel, n), _f64(heading, n),
+                _f64(w, n), np.ascontiguousarray(on))
 
     def set_truth_curvature(self, t: float, x, y, speed, accel, heading, curvature,
                             active) -> None:
@@ -687,13 +687,9 @@ class Radio:
 
             return self.set_truth(t, x, y, speed, accel, heading,
                                   yaw_rate(_f64(speed, n), _f64(curvature, n)), active)
-        on = np.asarray(active, dtype=np.bool_)
-        if on.shape != (n,):
-            on = np.broadcast_to(on, (n,))
-        self.t_truth = float(t)
-        _kernels.lazy_truth_curvature(_f64(x, n), _f64(y, n), _f64(speed, n), _f64(accel, n),
-                                      _f64(heading, n), _f64(curvature, n),
-                                      np.ascontiguousarray(on), self.truth, self.active)
+        _kernels.lazy_truth_curvature(
+            *self._truth_inputs(t, x, y, speed, accel, heading, curvature, active), self.truth,
+            self.active)
         return None
 
     def _batch_lazy_numba(self, j: int) -> None:
