@@ -607,8 +607,8 @@ class Radio:
             args[-1] = nt
             _kernels.batch(*args)
 
-    def _estimate_numba(self, hosts: np.ndarray, targets: np.ndarray, t: float) -> TrackEstimate:
-        """:meth:`estimate` in one kernel call."""
+    def _estimate_buffers(self, hosts, targets) -> tuple:
+        """The compiled estimates' (m,) int64 hosts and targets (checked) and their outputs."""
         hosts = np.ascontiguousarray(hosts, dtype=np.int64)
         targets = np.ascontiguousarray(targets, dtype=np.int64)
         if hosts.ndim != 1 or targets.shape != hosts.shape:
@@ -617,17 +617,24 @@ class Radio:
                 "length"
             )
         m = hosts.shape[0]
-        out = np.empty((8, m))
-        valid = np.empty(m, dtype=np.bool_)
-        p = self.params
-        bad = _kernels.estimate(hosts, targets, float(t), self._rx, self.phase, self.buf,
-                                self.buf_tref, self.buf_slot, self.length, p.period, self.t0,
-                                p.track_timeout, self._cs, p.max_curvature, out, valid)
+        return hosts, targets, np.empty((8, m)), np.empty(m, dtype=np.bool_)
+
+    def _estimate_result(self, bad: int, hosts, targets, out, valid) -> TrackEstimate:
+        """The kernel's outputs as a TrackEstimate; ``bad`` >= 0: the first row out of range."""
         if bad >= 0:
             raise IndexError(
                 f"host {hosts[bad]} / target {targets[bad]} out of range for {self.n} rows"
             )
         return TrackEstimate(*out, valid)
+
+    def _estimate_numba(self, hosts: np.ndarray, targets: np.ndarray, t: float) -> TrackEstimate:
+        """:meth:`estimate` in one kernel call."""
+        hosts, targets, out, valid = self._estimate_buffers(hosts, targets)
+        p = self.params
+        bad = _kernels.estimate(hosts, targets, float(t), self._rx, self.phase, self.buf,
+                                self.buf_tref, self.buf_slot, self.length, p.period, self.t0,
+                                p.track_timeout, self._cs, p.max_curvature, out, valid)
+        return self._estimate_result(bad, hosts, targets, out, valid)
 
     def _record_numba(
         self,
@@ -752,29 +759,10 @@ class Radio:
     def _estimate_lazy_numba(self, hosts: np.ndarray, targets: np.ndarray,
                              t: float) -> TrackEstimate:
         """:meth:`estimate` (lazy): resolve the pairs and estimate in one kernel call."""
-        hosts = np.ascontiguousarray(hosts, dtype=np.int64)
-        targets = np.ascontiguousarray(targets, dtype=np.int64)
-        if hosts.ndim != 1 or targets.shape != hosts.shape:
-            raise ValueError(
-                f"hosts {hosts.shape} and targets {targets.shape} must be (m,) arrays of one "
-                "length"
-            )
-        m = hosts.shape[0]
-        out = np.empty((8, m))
-        valid = np.empty(m, dtype=np.bool_)
-        p = self.params
-        st = self.stats
-        bad = _kernels.estimate_lazy(
-            hosts, targets, float(t), self.batches - 1, self.sub, self.sub_index, self._ring,
-            self._ring_on, self._ring_j, self._seed, self._comm2, p.per, self._nakagami,
-            self._fading2, self._pairs, st.gap_hist, st.n_gap, self.phase, self.buf,
-            self.buf_tref, self.buf_slot, self.length, p.period, self.t0, p.track_timeout,
-            self._cs, p.max_curvature, out, valid)
-        if bad >= 0:
-            raise IndexError(
-                f"host {hosts[bad]} / target {targets[bad]} out of range for {self.n} rows"
-            )
-        return TrackEstimate(*out, valid)
+        hosts, targets, out, valid = self._estimate_buffers(hosts, targets)
+        bad = _kernels.estimate_lazy(hosts, targets, float(t), *self.estimate_kernel_args(),
+                                     out, valid)
+        return self._estimate_result(bad, hosts, targets, out, valid)
 
     # numpy reference of the lazy reception (same draws: tests/network/test_lazy.py)
     def _resolve(self, hosts: np.ndarray, targets: np.ndarray) -> None:
