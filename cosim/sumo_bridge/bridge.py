@@ -206,6 +206,8 @@ class SumoBridge:
             "--no-warnings", "true",
             "--error-log", os.devnull,  # refused insertions are handled (retried), not printed
             "--duration-log.disable", "true",
+            # an arrived vehicle (a dead end) stays readable for one step: its odometer
+            "--keep-after-arrival", f"{self.dt}",
             *self._extra,
         ]
 
@@ -566,6 +568,7 @@ class SumoBridge:
             if a is None or b is None or (wrecked[a] and wrecked[b]):
                 continue  # (SUMO reports two wrecks in contact every step: nothing new)
             out.append(Collision(self.t, a, b, c.colliderSpeed, c.victimSpeed, c.lane, c.pos, c.type))
+        arrived = self.sim.getArrivedIDList()
         if _k.any_true(st.pending):
             # an insertion SUMO gave up on (e.g. "slow lane ahead"): the driver waits again
             known = set(self.sim.getPendingVehicles())
@@ -577,10 +580,13 @@ class SumoBridge:
                         on_net = set(self.v.getIDList())
                     if vid in on_net:
                         known.add(vid)
+                    elif vid in arrived:
+                        continue  # it departed and already left (a dead end): the loop below
                 stuck = self.t - self._pending_since[row] > self.pending_timeout
                 if stuck and vid in known:
                     # SUMO keeps refusing it here: take it back and try another gap
                     with contextlib.suppress(self.api.TraCIException):
+                        self._odo_base[row] += max(0.0, self.v.getDistance(vid))
                         self.v.remove(vid, reason=self.api.constants.REMOVE_VAPORIZED)
                 if vid not in known or stuck:
                     self.row_of.pop(vid, None)
@@ -589,12 +595,16 @@ class SumoBridge:
                     st.lane[row] = -1
                     self.failed_insertions[row] += 1
                     self.departed_rows.append(int(row))
-        for vid in self.sim.getArrivedIDList():
+        for vid in arrived:
             # a dead-end network: the vehicle left; the engine re-inserts the driver
             row = self.row_of.pop(vid, None)
             if row is not None:
+                # what it drove before it left (kept readable by --keep-after-arrival)
+                with contextlib.suppress(self.api.TraCIException):
+                    self._odo_base[row] += max(0.0, self.v.getDistance(vid))
                 self.ids[row] = None
                 st.active[row] = False
+                st.pending[row] = False  # (it may have left before a read saw it arrive)
                 st.lane[row] = -1
                 self.departed_rows.append(row)
         if self.t + 1e-9 >= self._next_route_check:

@@ -127,8 +127,18 @@ def read_lanes(net_file: str | Path) -> LaneTable:
     )
 
 
+def passenger_connection(conn) -> bool:
+    """Whether a passenger car may drive this connection: the connection itself (its own
+    allow/disallow) and both the lane it leaves and the lane it enters allow the class."""
+    return (conn.allows("passenger") and conn.getFromLane().allows("passenger")
+            and conn.getToLane().allows("passenger"))
+
+
 def successor_edges(net_file: str | Path) -> dict[str, list[str]]:
-    """Edge id -> ids of the normal edges reachable from it (for random-walk routes)."""
+    """Edge id -> ids of the normal edges a passenger car can drive to from it (random-walk
+    routes). An edge counts only through a connection a passenger car may use: on OSM networks
+    many edges are joined only by bicycle, bus or footway connections (SUMO refuses such a
+    route: "No connection between edge ... and edge ...")."""
     import sumolib
 
     net = sumolib.net.readNet(str(net_file))
@@ -137,6 +147,8 @@ def successor_edges(net_file: str | Path) -> dict[str, list[str]]:
         if not e.allows("passenger"):
             continue
         out[e.getID()] = sorted(
-            {s.getID() for s in e.getOutgoing() if s.allows("passenger") and s.getID() != e.getID()}
+            {s.getID() for s, conns in e.getOutgoing().items()
+             if s.getID() != e.getID() and s.allows("passenger")
+             and any(passenger_connection(c) for c in conns)}
         )
     return out
