@@ -25,6 +25,7 @@ from __future__ import annotations
 
 import copy
 import dataclasses
+import functools
 import tomllib
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -178,9 +179,15 @@ class Scenario:
         return resolve_net(self.network.net, self.base_dir)
 
 
+def is_net_path(net: str) -> bool:
+    """Whether ``network.net`` is a file path (``.net.xml``, ``.net.xml.gz`` or anything with a
+    ``/``); otherwise it names a network shipped in sumo_nets/."""
+    return net.endswith((".xml", ".xml.gz")) or "/" in net
+
+
 def resolve_net(net: str, base_dir: str = "") -> Path:
     """Path of a network given by name (sumo_nets/NAME/NAME.net.xml) or by file path."""
-    if not net.endswith(".xml") and "/" not in net:
+    if not is_net_path(net):
         return NETS_DIR / net / f"{net}.net.xml"
     p = Path(net).expanduser()
     if not p.is_absolute() and base_dir:
@@ -189,24 +196,88 @@ def resolve_net(net: str, base_dir: str = "") -> Path:
 
 
 def validate_network(scenario: Scenario) -> None:
-    """Check that the network file exists and is a SUMO network with drivable lanes."""
+    """Check that the network file (``.net.xml`` or ``.net.xml.gz``) exists, is a SUMO network
+    with lanes a passenger car may use, and that the fleet fits on them
+    (:func:`check_fleet_fits`). Raises :class:`ConfigError` (field, value, what is allowed)."""
     path = scenario.net_file
     if not path.is_file():
         known = sorted(p.name for p in NETS_DIR.iterdir() if p.is_dir()) if NETS_DIR.is_dir() else []
         raise ConfigError("network.net", scenario.network.net,
                           f"no such network file ({path}); shipped networks: {', '.join(known)}")
+    lanes = net_lanes(path)
+    if not lanes:
+        raise ConfigError("network.net", str(path), "has no drivable lanes")
+    if not any(car for _, car, _ in lanes):
+        classes = sorted({c for _, _, allowed in lanes for c in allowed.split()})
+        raise ConfigError("network.net", str(path),
+                          "has no lane a passenger car may use (the fleet is passenger cars; "
+                          f"its lanes allow only {', '.join(classes) or 'other classes'})")
+    check_fleet_fits(scenario)
+
+
+def _allows_passenger(allow: str | None, disallow: str | None) -> bool:
+    """A lane's allow/disallow attributes -> passenger cars allowed (sumolib's reading, which
+    the bridge uses: disallow wins when both are given)."""
+    if disallow is not None:
+        return disallow != "all" and "passenger" not in disallow.split()
+    return allow is None or "passenger" in allow.split()
+
+
+@functools.lru_cache(maxsize=8)
+def _net_lanes_cached(path: str, mtime_ns: int, size: int) -> tuple[tuple[float, bool, str], ...]:
+    import gzip
     import xml.etree.ElementTree as ET
 
     try:
-        root = ET.parse(path).getroot()
+        if path.endswith(".gz"):
+            with gzip.open(path, "rb") as f:
+                root = ET.parse(f).getroot()
+        else:
+            root = ET.parse(path).getroot()
     except ET.ParseError as err:
-        raise ConfigError("network.net", str(path), f"is not well-formed XML ({err})") from None
+        raise ConfigError("network.net", path, f"is not well-formed XML ({err})") from None
+    except (OSError, EOFError) as err:  # gzip.BadGzipFile is an OSError
+        raise ConfigError("network.net", path, f"cannot be read ({err})") from None
     if root.tag != "net":
-        raise ConfigError("network.net", str(path),
+        raise ConfigError("network.net", path,
                           f"is not a SUMO network (root element <{root.tag}>, expected <net>)")
-    lanes = [ln for e in root.iter("edge") if e.get("function") != "internal" for ln in e.iter("lane")]
-    if not lanes:
-        raise ConfigError("network.net", str(path), "has no drivable lanes")
+    out = []
+    for e in root.iter("edge"):
+        if e.get("function") == "internal":
+            continue
+        for ln in e.iter("lane"):
+            allow, disallow = ln.get("allow"), ln.get("disallow")
+            out.append((float(ln.get("length", 0.0)), _allows_passenger(allow, disallow),
+                        allow if allow is not None and disallow is None else ""))
+    return tuple(out)
+
+
+def net_lanes(path: str | Path) -> tuple[tuple[float, bool, str], ...]:
+    """(length m, passenger cars allowed, the lane's ``allow`` list or "") of every non-internal
+    lane of a network file (``.net.xml`` or ``.net.xml.gz``); read once per file version.
+    Raises :class:`ConfigError` for a file that is not a SUMO network."""
+    st = Path(path).stat()
+    return _net_lanes_cached(str(path), st.st_mtime_ns, st.st_size)
+
+
+def check_fleet_fits(scenario: Scenario) -> None:
+    """The fleet fits on the network's passenger-car lanes: the even spread at insertion
+    (:meth:`cosim.sumo_bridge.bridge.SumoBridge.insert_fleet_evenly`) needs a vehicle length
+    plus the largest class s0 of lane per vehicle. Raises :class:`ConfigError` on
+    ``fleet.vehicles`` with the largest fleet that fits."""
+    path = scenario.net_file
+    total = sum(length for length, car, _ in net_lanes(path) if car)
+    pop = scenario.population
+    s0 = max(pop.aggressive.s0, pop.normal.s0, pop.conservative.s0)
+    length = float(scenario.vehicle.length)
+    need = length + s0
+    n = scenario.fleet.vehicles
+    if total / n < need:
+        raise ConfigError(
+            "fleet.vehicles", n,
+            f"does not fit on {path.name}: its {total:.0f} m of passenger-car lanes at "
+            f"{need:.1f} m per vehicle (length {length:g} m + s0 {s0:g} m) hold at most "
+            f"{int(total // need)}")
 
 
 def scenario_from_dict(data: dict[str, Any], base_dir: str | Path = "") -> Scenario:
@@ -287,7 +358,7 @@ def load_scenario(path: str | Path | None = None, overrides: dict[str, Any] | No
     base = p.resolve().parent
     if overrides and "network.net" in overrides:
         net = str(overrides["network.net"])
-        if net.endswith(".xml") or "/" in net:
+        if is_net_path(net):
             data["network"]["net"] = str(Path(net).expanduser().resolve())
     return scenario_from_dict(data, base_dir=base)
 
@@ -296,7 +367,7 @@ def scenario_to_dict(sc: Scenario) -> dict[str, Any]:
     d = to_dict(sc)
     d.pop("base_dir", None)
     net = sc.network.net
-    d["network"]["net"] = str(sc.net_file) if net.endswith(".xml") or "/" in net else net
+    d["network"]["net"] = str(sc.net_file) if is_net_path(net) else net
     return d
 
 
