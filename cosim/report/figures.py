@@ -76,33 +76,83 @@ def headway_density(hists: Mapping[str, ClassHistogram | None], path,
     return _save(fig, path)
 
 
+TTC_WARNING_RANGE = 20.0
+"""s: the TTC axis of the warning ECDFs. Warnings are issued at TTCs of a few seconds (NHTSA's
+FCW confirmation test asks for an alert at TTC 2.0-2.4 s, CAMP's and the NHTSA thresholds fire at
+TTC below about 5-10 s); a warning at a TTC beyond 20 s is a near-stationary closing whose TTC is
+meaningless on this scale (the non-closing limit runs to 1e6 s and beyond). The share of warnings
+beyond the range is stated in the legend, never dropped silently."""
+
+
 def warning_ecdf(warnings: pd.DataFrame, column: str, path, label: str,
-                 algorithms: Sequence[str] | None = None, xmax: float | None = None) -> Path:
+                 algorithms: Sequence[str] | None = None,
+                 xmax: float | None | str = "auto") -> Path:
     """ECDF of ``column`` (e.g. ``ttc_v2v``) at warning per algorithm, 90th percentiles marked.
 
     ``warnings``: rows of ``warnings.parquet`` (columns ``algorithm`` or ``config``, ``column``).
+    ``xmax``: the right end of the x axis (s); ``"auto"`` (default) is
+    :data:`TTC_WARNING_RANGE` (20 s) for a TTC column (name starting with ``ttc``) and the data's
+    range otherwise; None: the data's range.
+
+    Read as the reference study reads it: the ECDF over every warning with a finite value (the
+    share beyond ``xmax`` is in the legend: those warnings still count in the ECDF and in its
+    90th percentile), the 90th percentile of each algorithm marked by a dotted vertical line
+    from the 0.9 level down to the axis and given in the legend ("90 % of the warnings were
+    issued at a TTC below P90"); a P90 beyond the axis is marked by an arrow at the right edge.
+    Warnings without a finite value (no closing, no track) are counted in the legend.
     """
     fig = _figure(7.0, 4.5)
-    ax = fig.subplots()
+    draw_warning_ecdf(fig.subplots(), warnings, column, label, algorithms, xmax)
+    return _save(fig, path)
+
+
+def draw_warning_ecdf(ax, warnings: pd.DataFrame, column: str, label: str,
+                      algorithms: Sequence[str] | None = None,
+                      xmax: float | None | str = "auto") -> int:
+    """:func:`warning_ecdf` into the axes ``ax``; returns how many ECDFs were drawn."""
     key = "config" if warnings is not None and "config" in warnings else "algorithm"
     have = warnings is not None and len(warnings) and column in warnings
     if not have:
         _no_data(ax, f"no warnings in these runs: no ECDF of {label}")
-        return _save(fig, path)
+        return 0
+    if isinstance(xmax, str):
+        if xmax != "auto":
+            raise ValueError(f"xmax must be a number, None or 'auto', not {xmax!r}")
+        xmax = TTC_WARNING_RANGE if column.lower().startswith("ttc") else None
     groups = list(algorithms) if algorithms else sorted(warnings[key].astype(str).unique())
     drawn = 0
     for k, a in enumerate(groups):
-        x, f = ecdf(warnings.loc[warnings[key].astype(str) == a, column])
+        raw = warnings.loc[warnings[key].astype(str) == a, column].to_numpy(float)
+        x, f = ecdf(raw)
         if x.size == 0:
             continue
         p90 = float(np.percentile(x, 90))
         color = f"C{k}"
-        ax.step(x, f, where="post", color=color, label=f"{a} (n={x.size}, P90 {p90:.2f} s)")
-        ax.axvline(p90, color=color, ls=":", lw=0.9)
+        text = f"{a} (n={x.size}, P90 {p90:.2f} s"
+        if xmax is not None:
+            beyond = float(np.mean(x > xmax))
+            text += f", {100 * beyond:.1f} % > {xmax:g} s"
+        if x.size < raw.size:
+            text += f", {raw.size - x.size} not finite"
+        text += ")"
+        if xmax is not None:
+            # the step drawn to the axis end: beyond it the ECDF continues off the figure
+            inside = x <= xmax
+            xs = np.concatenate([[0.0], x[inside], [xmax]])
+            fs = np.concatenate([[0.0], f[inside], [f[inside][-1] if inside.any() else 0.0]])
+            ax.step(xs, fs, where="post", color=color, label=text)
+        else:
+            ax.step(x, f, where="post", color=color, label=text)
+        if xmax is None or p90 <= xmax:
+            ax.plot([p90, p90], [0.0, 0.9], color=color, ls=":", lw=1.0)
+            ax.plot([p90], [0.9], "o", color=color, ms=4)
+        else:
+            ax.annotate("", xy=(xmax, 0.9), xytext=(0.93 * xmax, 0.9),
+                        arrowprops=dict(arrowstyle="->", color=color))
         drawn += 1
     if not drawn:
         _no_data(ax, f"no finite {label} values")
-        return _save(fig, path)
+        return 0
     ax.axhline(0.9, color="0.5", lw=0.6)
     ax.set_xlabel(f"{label} (s)")
     ax.set_ylabel("ECDF")
@@ -111,7 +161,7 @@ def warning_ecdf(warnings: pd.DataFrame, column: str, path, label: str,
     ax.set_ylim(0, 1.02)
     ax.grid(alpha=0.3)
     ax.legend(fontsize=8, loc="lower right")
-    return _save(fig, path)
+    return drawn
 
 
 def kinematic_response(trace: pd.DataFrame, path, title: str | None = None) -> Path:
