@@ -184,6 +184,7 @@ class SumoBridge:
         self._sent = np.full(n, np.nan)  # last speed commanded per row
         self._fresh = np.ones(n, bool)  # a new vehicle: command it whatever was sent before
         self.departed_rows: list[int] = []  # rows whose vehicle reached the end of its route
+        self.wreck_contacts: list[tuple[int, int]] = []  # step(): (behind, ahead) wrecks touching
         self.failed_insertions = np.zeros(n, np.int64)  # per row, insertions SUMO refused
         self._pending_since = np.full(n, np.inf)
         self.pending_timeout = 1.0  # s a vehicle may wait for SUMO's insertion before a retry  # rows whose vehicle reached the end of its route
@@ -547,7 +548,8 @@ class SumoBridge:
         self.v.setSpeed(vid, speed)
 
     def hold(self, rows: np.ndarray) -> None:
-        """Stop vehicles on the spot and keep them there (crashed vehicles block the lane)."""
+        """Wrecks: all checks off (speed mode 32), no lane changes, commanded speed 0 (a
+        sliding wreck's speed is then commanded by the aftermath, step by step)."""
         for r in np.atleast_1d(rows):
             vid = self.ids[r]
             if vid is None:
@@ -563,10 +565,17 @@ class SumoBridge:
         st = self.state
         out = []
         wrecked = st.wrecked
+        contacts = self.wreck_contacts
+        contacts.clear()
         for c in self.sim.getCollisions():
             a, b = self.row_of.get(c.collider), self.row_of.get(c.victim)
-            if a is None or b is None or (wrecked[a] and wrecked[b]):
-                continue  # (SUMO reports two wrecks in contact every step: nothing new)
+            if a is None or b is None:
+                continue
+            if wrecked[a] and wrecked[b]:
+                # SUMO reports two wrecks in contact every step: no new crash (the aftermath
+                # lets a faster wreck push the one ahead)
+                contacts.append((a, b))
+                continue
             out.append(Collision(self.t, a, b, c.colliderSpeed, c.victimSpeed, c.lane, c.pos, c.type))
         arrived = self.sim.getArrivedIDList()
         if _k.any_true(st.pending):
@@ -641,8 +650,10 @@ class SumoBridge:
         """Distance driven by every driver so far, m (SUMO's getDistance over all its vehicles)."""
         st = self.state
         st.odometer[:] = self._odo_base
-        for r in np.flatnonzero(st.active):
-            st.odometer[r] += max(0.0, self.v.getDistance(self.ids[r]))
+        # pending too: a vehicle SUMO inserted since the last read has driven already
+        for r in np.flatnonzero(st.active | st.pending):
+            with contextlib.suppress(self.api.TraCIException):
+                st.odometer[r] += max(0.0, self.v.getDistance(self.ids[r]))
         return st.odometer
 
     # ----------------------------------------------------------------- checks

@@ -16,7 +16,7 @@ cut-ins they cause, the conflicts this network is for. The ramp is 80 km/h. E is
 a vehicle that reaches it leaves and its driver is re-inserted in the largest free gap, as after
 a crash, so the fleet size stays constant.
 
-Run:  python sumo_nets/motorway_ramp/build.py   (uses netconvert from the eclipse-sumo wheel)
+Run:  python sumo_nets/motorway_ramp/build.py [OUT_DIR]   (netconvert from the eclipse-sumo wheel)
 """
 
 from __future__ import annotations
@@ -74,10 +74,11 @@ def write_plain(prefix: Path) -> None:
         "<connections>\n" + "\n".join(cons) + "\n</connections>\n")
 
 
-def main() -> int:
+def main(out_dir: Path = HERE) -> int:
+    """Write the plain XML and the network into ``out_dir`` (default: next to this script)."""
     import sumo  # the eclipse-sumo wheel
 
-    prefix = HERE / NAME
+    prefix = Path(out_dir) / NAME
     write_plain(prefix)
     netconvert = Path(sumo.SUMO_HOME) / "bin" / "netconvert"
     cmd = [
@@ -87,10 +88,10 @@ def main() -> int:
         "--connection-files", str(prefix.with_suffix(".con.xml")),
         "--no-turnarounds", "true",
         "--offset.disable-normalization", "true",
-        "--output-file", str(HERE / f"{NAME}.net.xml"),
+        "--output-file", str(Path(out_dir) / f"{NAME}.net.xml"),
     ]
     return subprocess.call(cmd)
 
 
 if __name__ == "__main__":
-    sys.exit(main())
+    sys.exit(main(Path(sys.argv[1]) if len(sys.argv) > 1 else HERE))

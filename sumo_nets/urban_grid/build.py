@@ -11,7 +11,7 @@ What the network is for: red lights, queues at stop lines, left turns that yield
 traffic and right-of-way conflicts inside junctions (the dil driver does not perceive them yet,
 issue 15; SUMO's own model does in cfm mode).
 
-Run:  python sumo_nets/urban_grid/build.py   (uses netgenerate from the eclipse-sumo wheel)
+Run:  python sumo_nets/urban_grid/build.py [OUT_DIR]   (netgenerate from the eclipse-sumo wheel)
 """
 
 from __future__ import annotations
@@ -36,7 +36,8 @@ def junction_ids() -> tuple[list[str], list[str]]:
     return [j for j in ids if j not in corner], sorted(corner)
 
 
-def main() -> int:
+def main(out_dir: Path = HERE) -> int:
+    """Write the network into ``out_dir`` (default: next to this script)."""
     import sumo  # the eclipse-sumo wheel
 
     netgenerate = Path(sumo.SUMO_HOME) / "bin" / "netgenerate"
@@ -54,10 +55,10 @@ def main() -> int:
         "--tls.default-type", "static",
         "--no-turnarounds", "true",
         "--offset.disable-normalization", "true",
-        "--output-file", str(HERE / "urban_grid.net.xml"),
+        "--output-file", str(Path(out_dir) / "urban_grid.net.xml"),
     ]
     return subprocess.call(cmd)
 
 
 if __name__ == "__main__":
-    sys.exit(main())
+    sys.exit(main(Path(sys.argv[1]) if len(sys.argv) > 1 else HERE))
