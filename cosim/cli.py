@@ -1,4 +1,10 @@
-"""The ``cosim`` command line. Bad input -> one line on stderr naming the field, exit code 2."""
+"""The ``cosim`` command line. Bad input -> one line on stderr naming the field, exit code 2.
+
+Exit codes: 0 done; 2 bad input (nothing started, nothing written); 3 incomplete: interrupted
+by SIGINT/SIGTERM (the runs in flight end at the next step, their outputs marked
+``interrupted``), or a run failed (its outputs marked ``failed``), or its outputs could not be
+written (nothing replaced).
+"""
 
 from __future__ import annotations
 
@@ -52,27 +58,60 @@ def overrides_from_args(args: argparse.Namespace) -> dict[str, Any]:
 def cmd_run(args: argparse.Namespace) -> int:
     from cosim.engine import run
 
-    return run_and_report(args, lambda sc: run(sc, out_dir=args.out, progress=not args.quiet))
+    return run_and_report(args, lambda sc, out: run(sc, out_dir=out, progress=not args.quiet))
 
 
 def run_and_report(args: argparse.Namespace, run_fn) -> int:
-    """Load the scenario from ``args``, run it with ``run_fn(scenario) -> Results``, print the
-    summary (and the study table); a stopped run keeps its partial results (exit code 3)."""
+    """Load the scenario from ``args``, check everything (scenario, network, ``--out``) before
+    anything is written, take ``--out`` (:class:`cosim.rundir.RunDir`: locked, written
+    privately, moved into place at the end), run ``run_fn(scenario, rundir) -> Results``, print
+    the summary (and the study table); a stopped run keeps its partial results (exit code 3)."""
+    from cosim import stop
     from cosim.engine import RunIncomplete
+    from cosim.rundir import RunDir, preflight
     from cosim.scenario import load_scenario
 
     sc = load_scenario(args.scenario, overrides_from_args(args))
+    force = bool(getattr(args, "force", False))
+    preflight(sc, args.out, overwrite=force)
+    rd = RunDir(args.out, overwrite=force).open()
+    for a in rd.abandoned:
+        print(f"cosim: {args.out}: removed what a run that died left ({a})", file=sys.stderr)
     try:
-        res = run_fn(sc)
-    except RunIncomplete as inc:
-        print(f"cosim: run incomplete ({inc.cause!r}); partial results in {args.out}",
+        stop.check()  # a signal during the checks: nothing started
+        res = run_fn(sc, rd)
+    except stop.Interrupted as err:
+        print(f"cosim: interrupted ({err.reason}) before the run started; nothing written",
               file=sys.stderr)
-        _print_summary(inc.results.summary, args.out)
         return EXIT_INCOMPLETE
+    except RunIncomplete as inc:
+        status = inc.results.metadata.get("status", "incomplete")
+        t = inc.results.metadata.get("simulated_time_s")
+        if inc.kept_previous:
+            where = f"nothing simulated; {args.out} still holds the previous finished run"
+        else:
+            where = f"partial results in {args.out} (status {status!r})"
+        print(f"cosim: run {'interrupted' if status == 'interrupted' else 'failed'} at "
+              f"t = {t} s ({_cause(inc.cause)}); {where}", file=sys.stderr)
+        if not inc.kept_previous:
+            _print_summary(inc.results.summary, args.out)
+        return EXIT_INCOMPLETE
+    except OSError as err:  # the outputs could not be written (full disk, ...)
+        print(f"cosim: error: the outputs could not be written into {args.out} ({err}); "
+              "nothing was replaced there", file=sys.stderr)
+        return EXIT_INCOMPLETE
+    finally:
+        if rd.work is not None:  # the run never reached its end (e.g. SUMO did not start)
+            rd.abort()
     _print_summary(res.summary, args.out)
     if res.summary.get("table"):
         print(res.summary["table"])
     return 0
+
+
+def _cause(err: BaseException) -> str:
+    reason = getattr(err, "reason", None)
+    return reason if reason else (str(err).strip().splitlines() or [repr(err)])[-1]
 
 
 def _print_summary(s: dict[str, Any], out: str) -> None:
@@ -91,7 +130,14 @@ def build_parser() -> argparse.ArgumentParser:
     _add_run_options(p)
     p.add_argument("--out", default="runs/latest", help="output directory (default runs/latest)")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
+    p.add_argument("--force", "--overwrite", action="store_true", dest="force",
+                   help="replace a finished run in --out (only once the new run has results)")
     p.set_defaults(func=cmd_run)
+    p = sub.add_parser("status", help="what run directories hold: complete, interrupted, "
+                                      "failed, running, abandoned")
+    p.add_argument("dirs", nargs="+", metavar="DIR",
+                   help="a run directory, or a study/sweep/compare directory (its runs/)")
+    p.set_defaults(func=cmd_status)
     _optional_commands(sub)
     return parser
 
@@ -132,37 +178,54 @@ def _optional_commands(sub) -> None:
     add_gui(sub)  # after "run": it adds --gui / --realtime to it
 
 
-def load_plugin(name: str) -> None:
-    """Import a plugin by file path or module name (it may register FCW algorithms)."""
-    import importlib
-    import importlib.util
+def cmd_status(args: argparse.Namespace) -> int:
+    """One line per run directory: its state (:func:`cosim.rundir.inspect_run`)."""
     from pathlib import Path
 
-    path = Path(name)
-    if name.endswith(".py"):
-        if not path.is_file():
-            raise ConfigError("--plugin", name, "no such file")
-        spec = importlib.util.spec_from_file_location(path.stem, path)
-        module = importlib.util.module_from_spec(spec)
-        sys.modules[path.stem] = module
-        spec.loader.exec_module(module)
-    else:
-        try:
-            importlib.import_module(name)
-        except ImportError as err:
-            raise ConfigError("--plugin", name, f"cannot be imported ({err})") from None
+    from cosim.rundir import PRIVATE_TAG, inspect_run
+
+    for d in args.dirs:
+        p = Path(d)
+        runs = p / "runs"
+        if runs.is_dir() and not (p / "metadata.json").exists():
+            names = sorted({q.name if not q.name.startswith(".") else
+                            q.name[1:].split(PRIVATE_TAG)[0].removesuffix(".lock")
+                            for q in runs.iterdir()})
+            for name in names:
+                print(inspect_run(runs / name).line())
+        else:
+            print(inspect_run(p).line())
+    return 0
+
+
+def load_plugin(name: str) -> None:
+    """Import a plugin by file path or module name (it may register FCW algorithms); it is
+    also loaded on the workers of a study or sweep on Dask (:mod:`cosim.plugins`)."""
+    from cosim.plugins import load_plugin as load
+
+    load(name)
 
 
 def main(argv: list[str] | None = None) -> int:
-    parser = build_parser()
-    args = parser.parse_args(argv)
-    try:
-        for plugin in args.plugin:
-            load_plugin(plugin)
-        return int(args.func(args) or 0)
-    except ConfigError as err:
-        print(f"cosim: error: {err}", file=sys.stderr)
-        return EXIT_BAD_INPUT
+    from cosim import stop
+
+    with stop.handling_signals():  # SIGINT/SIGTERM: the run stops at its next step, exit 3
+        parser = build_parser()
+        args = parser.parse_args(argv)
+        try:
+            for plugin in args.plugin:
+                load_plugin(plugin)
+            return int(args.func(args) or 0)
+        except ConfigError as err:
+            print(f"cosim: error: {err}", file=sys.stderr)
+            return EXIT_BAD_INPUT
+        except stop.Interrupted as err:
+            print(f"cosim: interrupted ({err.reason})", file=sys.stderr)
+            return EXIT_INCOMPLETE
+        except KeyboardInterrupt as err:  # a second signal: stop now
+            print(f"cosim: stopped at once ({err or 'KeyboardInterrupt'}); what was being "
+                  "written was discarded", file=sys.stderr)
+            return EXIT_INCOMPLETE
 
 
 if __name__ == "__main__":

@@ -24,6 +24,7 @@ import pandas as pd
 import simpy
 
 from cosim import __version__
+from cosim import stop as _stop
 from cosim.driver._kernels import stamp_where
 from cosim.driver.population import CLASSES, Population, sample_population
 from cosim.engine_kernel import (
@@ -36,6 +37,7 @@ from cosim.engine_kernel import (
 )
 from cosim.fcw import host_alerts, rear_range
 from cosim.metrics import headway_and_ttc
+from cosim.rundir import RunDir
 from cosim.scenario import Scenario, dump_scenario, validate_network
 from cosim.sumo_bridge import Aftermath, DriverType, SumoBridge, sumo_version
 
@@ -94,17 +96,24 @@ class Engine:
     def __init__(self, scenario: Scenario, out_dir: str | Path | None = None,
                  progress: bool | None = None,
                  placement: list[tuple[str, float, float]] | None = None,
-                 trace_rows: list[int] | None = None):
+                 trace_rows: list[int] | None = None, *, overwrite: bool = False):
         """``placement``: (lane id, front-bumper lane position m, speed m/s) per row instead of
         the even spread; ``trace_rows``: rows whose speed, acceleration, pedal, driving state
-        and gap are recorded every step (``Results.traces``)."""
+        and gap are recorded every step (``Results.traces``). ``out_dir``: a path or an opened
+        :class:`cosim.rundir.RunDir` (the run writes into a private directory moved into place
+        at the end); ``overwrite``: a finished run there may be replaced (``--force``)."""
         validate_network(scenario)
         self.placement = placement
         self.trace_rows = np.asarray(trace_rows if trace_rows is not None else [], np.int64)
         self._traces: list[np.ndarray] = []
         self.scripts: dict[int, Any] = {}
         self.sc = scenario
+        self._rundir = out_dir if isinstance(out_dir, RunDir) else None
+        if self._rundir is not None:
+            out_dir = self._rundir.final
         self.out_dir = Path(out_dir) if out_dir is not None else None
+        self._work: Path | None = None  # the private directory the outputs are written into
+        self.overwrite = overwrite
         self.progress = scenario.output.progress if progress is None else progress
         self.rng = rngs_for(scenario.seed)
         self.env = simpy.Environment()
@@ -274,11 +283,33 @@ class Engine:
     def run(self) -> Results:
         sc = self.sc
         n_steps = int(round(sc.duration / sc.step_length))
+        from cosim.rundir import check_scenario
+
+        check_scenario(sc)  # e.g. a duration below one step: ConfigError before anything
+        rd = None
+        if self.out_dir is not None:
+            rd = self._rundir or RunDir(self.out_dir, overwrite=self.overwrite)
+            rd.open()  # checks the path, takes the lock (a second writer: OutputLocked)
+        try:
+            res, error = self._run_in(rd, n_steps)
+        except BaseException:
+            if rd is not None:
+                rd.abort()  # e.g. a full disk: the private directory goes, out_dir is untouched
+            raise
+        if rd is not None:
+            rd.commit(produced=self.steps_done > 0)
+        if error is not None:
+            raise RunIncomplete(res, error, kept_previous=rd is not None and rd.kept_previous) \
+                from error
+        return res
+
+    def _run_in(self, rd: RunDir | None, n_steps: int) -> tuple[Results, BaseException | None]:
+        sc = self.sc
         wall0 = time.perf_counter()
         error: BaseException | None = None
-        if self.out_dir is not None:
-            self.out_dir.mkdir(parents=True, exist_ok=True)
-            (self.out_dir / "scenario.toml").write_text(dump_scenario(sc))
+        if rd is not None:
+            self._work = rd.work
+            (self._work / "scenario.toml").write_text(dump_scenario(sc))
             self._write_metadata(wall=0.0, complete=False, status="running")
         bar = None
         if self.progress:
@@ -287,7 +318,9 @@ class Engine:
             bar = tqdm(total=round(sc.duration), unit="sim s", desc=sc.name, leave=False,
                        dynamic_ncols=True)
         try:
-            with tempfile.TemporaryDirectory(prefix="cosim-") as tmp:
+            _stop.check()  # stopped before SUMO starts
+            # SUMO's files inside the private directory: nothing is left in /tmp, even on SIGKILL
+            with tempfile.TemporaryDirectory(prefix="cosim-", dir=self._work) as tmp:
                 self.bridge.start(self.driver_types(), tmp)
                 try:
                     if self.placement is None:
@@ -306,12 +339,7 @@ class Engine:
             if bar is not None:
                 bar.close()
         wall = time.perf_counter() - wall0
-        res = self._results(wall, error)
-        if error is not None:
-            if isinstance(error, KeyboardInterrupt):
-                res.metadata["status"] = "interrupted"
-            raise RunIncomplete(res, error) from error
-        return res
+        return self._results(wall, error), error
 
     def _loop(self, n_steps: int, bar) -> None:
         bridge = self.bridge
@@ -327,7 +355,10 @@ class Engine:
         env = self.env
         step, pull, observe = bridge.step, bridge.pull, self._observe
         drive = self._drive if dil else self._apply_scripts
+        stopping = _stop.is_set
         for k in range(n_steps):
+            if stopping():  # SIGINT / SIGTERM / the sweep was stopped: end at this step
+                raise _stop.Interrupted(_stop.requested())
             collisions = step()
             t = self.t = bridge.t
             self.steps_done += 1
@@ -648,11 +679,15 @@ class Engine:
             summary["radio"] = self.radio.metrics()
         if self.smooth is not None:
             summary["kinematics"] = self.smooth.to_dict()
+        interrupted = isinstance(error, KeyboardInterrupt | _stop.Interrupted)
         meta = self._metadata(wall, complete=error is None,
-                              status="complete" if error is None else f"failed: {error!r}")
+                              status="complete" if error is None else
+                              "interrupted" if interrupted else f"failed: {error!r}")
+        if interrupted:
+            meta["stop_reason"] = getattr(error, "reason", None) or "KeyboardInterrupt"
         res = Results(sc, collisions, vehicles, summary, meta, warnings=warnings,
                       traces=self.traces(), out_dir=self.out_dir)
-        if self.out_dir is not None:
+        if self._work is not None:
             self._write(res)
         return res
 
@@ -672,13 +707,13 @@ class Engine:
         }
 
     def _write_metadata(self, wall: float, complete: bool, status: str) -> None:
-        assert self.out_dir is not None
+        assert self._work is not None
         meta = self._metadata(wall, complete, status)
-        _write_atomic(self.out_dir / "metadata.json",
+        _write_atomic(self._work / "metadata.json",
                       lambda p: p.write_text(json.dumps(meta, indent=2) + "\n"))
 
     def _write(self, res: Results) -> None:
-        out = self.out_dir
+        out = self._work  # the private directory, moved into place by run()
         assert out is not None
         _write_atomic(out / "collisions.parquet", lambda p: res.collisions.to_parquet(p, index=False))
         _write_atomic(out / "vehicles.parquet", lambda p: res.vehicles.to_parquet(p, index=False))
@@ -695,12 +730,16 @@ class Engine:
 class RunIncomplete(RuntimeError):
     """A run stopped early (error or Ctrl-C); ``results`` holds what was done (marked incomplete)."""
 
-    def __init__(self, results: Results, cause: BaseException):
+    def __init__(self, results: Results, cause: BaseException, kept_previous: bool = False):
         self.results = results
         self.cause = cause
+        self.kept_previous = kept_previous
+        """True when the run produced nothing and a finished run in out_dir was kept"""
         super().__init__(f"run stopped at t = {results.metadata['simulated_time_s']} s: {cause!r}")
 
 
-def run(scenario: Scenario, out_dir: str | Path | None = None, progress: bool | None = False) -> Results:
-    """Run ``scenario``; write the outputs to ``out_dir`` when given. Returns :class:`Results`."""
-    return Engine(scenario, out_dir=out_dir, progress=progress).run()
+def run(scenario: Scenario, out_dir: str | Path | None = None, progress: bool | None = False,
+        overwrite: bool = False) -> Results:
+    """Run ``scenario``; write the outputs to ``out_dir`` when given (a finished run there is
+    replaced only with ``overwrite``). Returns :class:`Results`."""
+    return Engine(scenario, out_dir=out_dir, progress=progress, overwrite=overwrite).run()

@@ -2,10 +2,12 @@
 
 :func:`add_parsers` registers them on the main parser's sub-parsers; each sets ``func`` to a
 function of the parsed arguments returning the exit code: 0 when every run finished, 3 when
-some runs failed (the others are complete and in the tables). Bad input raises
-:class:`cosim.config.ConfigError` before any run starts (the main CLI prints it, exit 2).
-A finished study or sweep re-run with the same arguments skips every run and only rewrites the
-tables, figures and report.
+some runs failed (the others are complete and in the tables) or when SIGINT/SIGTERM stopped it
+(the runs in flight are written and marked interrupted, no tables from a part of the runs).
+Bad input raises :class:`cosim.config.ConfigError` before any run starts and before anything is
+written (the main CLI prints it, exit 2). A finished study or sweep re-run with the same
+arguments skips every run and only rewrites the tables, figures and report; after a stop or a
+SIGKILL it redoes exactly the runs that are not complete.
 """
 
 from __future__ import annotations
@@ -50,6 +52,21 @@ def _positive(name: str, value: int | None) -> None:
         raise ConfigError(name, value, "must be at least 1")
 
 
+def _interrupted(err) -> int:
+    recs = err.records
+    counts = {s: sum(r.status == s for r in recs) for s in
+              ("done", "skipped", "interrupted", "not-run", "failed")}
+    for r in recs:
+        if r.status == "interrupted":
+            print(f"cosim: run {r.key} interrupted; partial outputs in {r.out_dir}",
+                  file=sys.stderr)
+    print(f"cosim: stopped ({err.reason}): " + ", ".join(f"{n} {s}" for s, n in counts.items()
+                                                        if n)
+          + "; run the same command again to finish the runs that are not complete",
+          file=sys.stderr)
+    return EXIT_SOME_FAILED
+
+
 def _report_failures(records) -> int:
     failed = [r for r in records if not r.ok]
     for r in failed:
@@ -58,6 +75,22 @@ def _report_failures(records) -> int:
     return EXIT_SOME_FAILED if failed else EXIT_OK
 
 
+def _stoppable(cmd):
+    """A stopped study/compare/sweep (:class:`RunsInterrupted`) -> a summary, exit code 3."""
+    import functools
+
+    @functools.wraps(cmd)
+    def wrapped(args: argparse.Namespace) -> int:
+        from cosim.experiments.runner import RunsInterrupted
+
+        try:
+            return cmd(args)
+        except RunsInterrupted as err:
+            return _interrupted(err)
+    return wrapped
+
+
+@_stoppable
 def cmd_study(args: argparse.Namespace) -> int:
     from cosim.experiments.study import STUDY_ALGORITHMS, run_study
 
@@ -73,6 +106,7 @@ def cmd_study(args: argparse.Namespace) -> int:
     return _report_failures(res.records)
 
 
+@_stoppable
 def cmd_compare(args: argparse.Namespace) -> int:
     from cosim.experiments.compare import run_compare
 
@@ -87,6 +121,7 @@ def cmd_compare(args: argparse.Namespace) -> int:
     return _report_failures(res.records)
 
 
+@_stoppable
 def cmd_sweep(args: argparse.Namespace) -> int:
     from cosim.experiments.sweep import run_sweep
 

@@ -42,7 +42,15 @@ import numpy as np
 import pandas as pd
 
 from cosim.config import ConfigError
-from cosim.experiments.runner import RunRecord, RunSpec, load_run, run_specs
+from cosim.experiments.runner import (
+    RunRecord,
+    RunSpec,
+    experiment_dir,
+    load_run,
+    preflight_specs,
+    raise_if_interrupted,
+    run_specs,
+)
 from cosim.metrics import ClassHistogram, HeadwayHistogram
 from cosim.scenario import Scenario, load_scenario
 
@@ -199,9 +207,17 @@ def run_compare(scenario: str | Path | Scenario | None = None, out_dir: str | Pa
         raise ConfigError("cfm_models", ",".join(cfm_models),
                           f"must be one or more of {', '.join(CFM_MODELS)}")
     specs = compare_specs(base, out, tuple(cfm_models))
+    preflight_specs(specs)  # every check before anything is written
+    with experiment_dir(out):  # a second compare into OUT is refused while this one runs
+        return _run_compare(specs, base, out, ngsim, scheduler, workers, progress, force)
+
+
+def _run_compare(specs: list[RunSpec], base: Scenario, out: Path, ngsim, scheduler: str,
+                 workers: int | None, progress: bool, force: bool) -> CompareResult:
     out.mkdir(parents=True, exist_ok=True)
     records = run_specs(specs, scheduler=scheduler, workers=workers, progress=progress,
                         force=force)
+    raise_if_interrupted(records)
     ref = ngsim_headways(ngsim) if ngsim is not None else None
     cols: dict[str, dict[str, float]] = {}
     hists: dict[str, ClassHistogram | None] = {}

@@ -10,7 +10,19 @@ Choices made here:
 - **Finished runs are skipped**: a run directory counts as finished when its ``metadata.json``
   says ``"complete": true`` *and* its ``scenario.toml`` is the text of the spec's scenario
   (``cosim.scenario.dump_scenario``). A directory holding a different scenario (the sweep file
-  was edited) or a partial run is run again and overwritten; the record's ``status`` says which.
+  was edited) or an incomplete run (interrupted, failed, abandoned: :mod:`cosim.rundir`) is run
+  again; the record's ``previous`` says what was there. Every run directory is a transaction
+  (:class:`cosim.rundir.RunDir`): written privately under a lock, moved into place at the end,
+  so an old run is replaced only by a new one that has results.
+- **Checks before any work**: every spec's scenario (duration, network) and output path
+  (:func:`preflight_specs`), before the first run starts and before anything is written.
+- **Stopping**: SIGINT/SIGTERM in the client (:mod:`cosim.stop`) stops the runs in flight at
+  their next step (on Dask: broadcast to the workers with ``client.run``), their outputs are
+  written and marked ``interrupted``; runs not yet started are not started (``not-run``).
+- **A worker that dies** (killed, out of memory): Dask reschedules its run on another worker
+  (the scheduler's own retries, ``distributed.scheduler.allowed-failures``); the new attempt
+  takes the run's lock (the dead one's is released by the kernel) and removes what the dead
+  attempt left. Each run has exactly one record.
 - **A failed run does not stop the others**: any exception inside a run (including
   :class:`cosim.engine.RunIncomplete`, whose partial outputs stay on disk marked incomplete) is
   caught and returned as a record with ``status = "failed"`` and the error text; a worker
@@ -41,13 +53,15 @@ from typing import Any
 
 import pandas as pd
 
+from cosim import stop
 from cosim.config import ConfigError
+from cosim.rundir import DirLock, RunDir, check_out_path, check_scenario
 from cosim.scenario import Scenario, dump_scenario
 
 _SIM_LOCK = threading.Lock()
 """one simulation per process at a time (libsumo)"""
 
-STATUSES = ("done", "skipped", "failed")
+STATUSES = ("done", "skipped", "failed", "interrupted", "not-run")
 
 
 @dataclass(frozen=True)
@@ -81,12 +95,15 @@ class RunRecord:
     seed: int
     out_dir: str
     status: str
-    """done (ran now), skipped (finished before), failed"""
+    """done (ran now), skipped (finished before), failed, interrupted (stopped by a signal,
+    partial outputs marked interrupted), not-run (stopped before it started)"""
     complete: bool
     wall_time_s: float | None = None
     summary: dict[str, Any] = field(default_factory=dict)
     error: str | None = None
     params: tuple[tuple[str, Any], ...] = ()
+    previous: str = ""
+    """what the run directory held before this run (cosim.rundir states), e.g. abandoned"""
 
     @property
     def ok(self) -> bool:
@@ -140,24 +157,76 @@ def run_spec(spec: RunSpec, force: bool = False) -> RunRecord:
     """
     if not force and _finished(spec):
         return _record_from_dir(spec, "skipped")
-    with _SIM_LOCK:
-        try:
-            from cosim.engine import Engine
+    if stop.requested():
+        return _not_run(spec, stop.requested())
+    from cosim.engine import Engine, RunIncomplete
 
-            res = Engine(spec.scenario, out_dir=spec.out_dir, progress=False,
+    with _SIM_LOCK:
+        # the runner decided to run it (not finished, or force): an old run may be replaced
+        rd = RunDir(spec.out_dir, overwrite=True, field_name=f"runs/{spec.key}")
+        try:
+            rd.open()
+            res = Engine(spec.scenario, out_dir=rd, progress=False,
                          trace_rows=list(spec.trace_rows) or None).run()
         except Exception as err:  # noqa: BLE001 - reported, the other runs go on
             tb = traceback.format_exception_only(type(err), err)
             cause = getattr(err, "cause", None)
             if cause is not None:
                 tb += traceback.format_exception_only(type(cause), cause)
+            interrupted = isinstance(cause, stop.Interrupted | KeyboardInterrupt)
+            summary = err.results.summary if isinstance(err, RunIncomplete) else {}
             return RunRecord(key=spec.key, config=spec.config, seed=spec.seed,
-                             out_dir=str(spec.out_dir), status="failed", complete=False,
-                             error="".join(tb).strip(), params=spec.params)
+                             out_dir=str(spec.out_dir),
+                             status="interrupted" if interrupted else "failed", complete=False,
+                             summary=summary, error="".join(tb).strip(), params=spec.params,
+                             previous=rd.previous)
+        finally:
+            if rd.work is not None:  # the run never reached its end (e.g. SUMO did not start)
+                rd.abort()
     return RunRecord(key=spec.key, config=spec.config, seed=spec.seed, out_dir=str(spec.out_dir),
                      status="done", complete=res.complete,
                      wall_time_s=res.metadata.get("wall_time_s"), summary=res.summary,
-                     params=spec.params)
+                     params=spec.params, previous=rd.previous)
+
+
+def _not_run(spec: RunSpec, reason: str | None) -> RunRecord:
+    return RunRecord(key=spec.key, config=spec.config, seed=spec.seed, out_dir=str(spec.out_dir),
+                     status="not-run", complete=False, params=spec.params,
+                     error=f"not started: stopped ({reason or 'stop requested'})")
+
+
+def preflight_specs(specs: Sequence[RunSpec]) -> None:
+    """Every check before any run starts: each scenario (duration, network) and each run's
+    output path (not a file, not under a file, writable, a cosim run if it exists)."""
+    check_unique(specs)
+    for s in specs:
+        try:
+            check_scenario(s.scenario)
+        except ConfigError as err:
+            raise ConfigError(err.field, err.value, f"{err.allowed} (run {s.key})") from None
+        check_out_path(s.out_dir, f"runs/{s.key}")
+
+
+class RunsInterrupted(stop.Interrupted):
+    """A study, compare or sweep was stopped by a signal; ``records`` says what each run did."""
+
+    def __init__(self, records: list[RunRecord], reason: str | None):
+        self.records = records
+        super().__init__(reason)
+
+
+def raise_if_interrupted(records: list[RunRecord]) -> None:
+    """After :func:`run_specs`: a stop was requested -> :class:`RunsInterrupted`."""
+    reason = stop.requested()
+    if reason is not None or any(r.status in ("interrupted", "not-run") for r in records):
+        raise RunsInterrupted(records, reason)
+
+
+def experiment_dir(out: str | Path) -> DirLock:
+    """Check a study/compare/sweep output directory (writes nothing) and return its lock
+    (a context manager: a second study into the same directory is refused while it runs)."""
+    check_out_path(out, "--out", run=False)
+    return DirLock(out, "--out")
 
 
 def check_unique(specs: Sequence[RunSpec]) -> None:
@@ -193,9 +262,9 @@ def run_specs(
     on_record : called with each record as it arrives (e.g. to print failures).
     """
     specs = list(specs)
-    check_unique(specs)
     if workers is not None and workers < 1:
         raise ConfigError("workers", workers, "must be at least 1")
+    preflight_specs(specs)
     records: dict[str, RunRecord] = {}
     todo: list[RunSpec] = []
     for s in specs:
@@ -228,16 +297,33 @@ def run_specs(
     finally:
         if bar is not None:
             bar.close()
-    return [records[s.key + "|" + str(s.out_dir)] for s in specs]
+    return [records.get(s.key + "|" + str(s.out_dir)) or _not_run(s, stop.requested())
+            for s in specs]
 
 
-def _run_forced(spec: RunSpec) -> RunRecord:
-    return run_spec(spec, force=True)
+def _run_remote(spec: RunSpec, token: str | None = None) -> RunRecord:
+    """A run on a Dask worker; ``token`` names the sweep (its stop broadcast)."""
+    if not stop.begin_task(token):
+        return _not_run(spec, "the client stopped the sweep")
+    try:
+        return run_spec(spec, force=True)
+    finally:
+        stop.end_task()
+
+
+STOP_GRACE_S = 120.0
+"""after a stop request, how long the client waits for the runs in flight to write their
+outputs (a second signal stops waiting)"""
 
 
 def _run_dask(todo: list[RunSpec], scheduler: str, workers: int | None,
               got: Callable[[RunSpec, RunRecord], None]) -> None:
-    from dask.distributed import Client, LocalCluster, as_completed
+    import time
+    import uuid
+
+    from dask.distributed import Client, LocalCluster, wait
+
+    from cosim.plugins import register_on
 
     cluster = None
     if scheduler == "local":
@@ -253,21 +339,39 @@ def _run_dask(todo: list[RunSpec], scheduler: str, workers: int | None,
             client = Client(scheduler, timeout="20s")
         except OSError as err:
             raise ConfigError("scheduler", scheduler, f"cannot connect ({err})") from None
+    token = f"cosim-{uuid.uuid4().hex[:12]}"
     try:
+        if cluster is not None:  # Ctrl-C reaches the local workers too: they stop their run
+            client.run(stop.install_worker_handlers)
+        register_on(client)  # --plugin modules travel to every worker (cosim.plugins)
         futures = {}
         for i, s in enumerate(todo):
-            fut = client.submit(_run_forced, s, key=f"cosim-run-{i}-{s.key}", pure=False,
-                                retries=0)
+            fut = client.submit(_run_remote, s, token, key=f"cosim-run-{i}-{s.key}-{token}",
+                                pure=False, retries=0)
             futures[fut] = s
-        for fut in as_completed(list(futures)):
-            s = futures[fut]
-            try:
-                rec = fut.result()
-            except Exception as err:  # noqa: BLE001 - e.g. the worker process died
-                rec = RunRecord(key=s.key, config=s.config, seed=s.seed, out_dir=str(s.out_dir),
-                                status="failed", complete=False,
-                                error=f"worker failed: {err!r}", params=s.params)
-            got(s, rec)
+        pending = set(futures)
+        stopped_at = None
+        while pending:
+            if stop.requested() and stopped_at is None:  # a signal in this process
+                stopped_at = time.monotonic()
+                client.run(stop.stop_token, token, stop.requested())
+            if stopped_at is not None and time.monotonic() - stopped_at > STOP_GRACE_S:
+                break
+            try:  # wake up twice a second to see a stop request
+                wait(list(pending), timeout=0.5, return_when="FIRST_COMPLETED")
+            except TimeoutError:
+                pass
+            done = [f for f in futures if f in pending and f.done()]  # in submission order
+            pending.difference_update(done)
+            for fut in done:
+                s = futures[fut]
+                try:
+                    rec = fut.result()
+                except Exception as err:  # noqa: BLE001 - e.g. the worker died too often
+                    rec = RunRecord(key=s.key, config=s.config, seed=s.seed,
+                                    out_dir=str(s.out_dir), status="failed", complete=False,
+                                    error=f"worker failed: {err!r}", params=s.params)
+                got(s, rec)
     finally:
         client.close()
         if cluster is not None:
@@ -310,7 +414,8 @@ def records_frame(records: Iterable[RunRecord]) -> pd.DataFrame:
         row: dict[str, Any] = {"key": r.key, "config": r.config, "seed": r.seed}
         for k, v in r.params:
             row[k] = v if not isinstance(v, list | tuple | dict) else json.dumps(v)
-        row.update({"status": r.status, "complete": r.complete, "wall_time_s": r.wall_time_s})
+        row.update({"status": r.status, "complete": r.complete, "wall_time_s": r.wall_time_s,
+                    "previous": r.previous})
         s = r.summary or {}
         for k in ("collisions", "simulated_time_s", "real_time_factor", "mean_speed_at_end",
                   "distance_total_km", "warnings", "warnings_positive"):

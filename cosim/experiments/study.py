@@ -40,7 +40,16 @@ import pandas as pd
 from scipy import stats
 
 from cosim.config import ConfigError
-from cosim.experiments.runner import RunRecord, RunSpec, load_run, records_frame, run_specs
+from cosim.experiments.runner import (
+    RunRecord,
+    RunSpec,
+    experiment_dir,
+    load_run,
+    preflight_specs,
+    raise_if_interrupted,
+    records_frame,
+    run_specs,
+)
 from cosim.metrics import CAUSES, CLASSES, HeadwayHistogram, summary_tables, warning_stats
 from cosim.scenario import Scenario, load_scenario
 
@@ -336,9 +345,18 @@ def run_study(scenario: str | Path | Scenario | None = None, seeds: int | Sequen
         seed_list = [int(s) for s in seeds]
     out = Path(out_dir)
     specs = study_specs(base, seed_list, out, algorithms)
+    preflight_specs(specs)  # every check before anything is written
+    with experiment_dir(out):  # a second study into OUT is refused while this one runs
+        return _run_study(specs, base, out, scheduler, workers, progress, kinematics, force)
+
+
+def _run_study(specs: list[RunSpec], base: Scenario, out: Path, scheduler: str,
+               workers: int | None, progress: bool, kinematics: bool, force: bool
+               ) -> StudyResult:
     out.mkdir(parents=True, exist_ok=True)
     records = run_specs(specs, scheduler=scheduler, workers=workers, progress=progress,
                         force=force)
+    raise_if_interrupted(records)  # a stopped study writes no tables from a part of its runs
     data = load_study(records)
     agg = aggregate(data.per_run)
     tables = write_tables(data, agg, out)

@@ -47,7 +47,17 @@ from pathlib import Path
 from typing import Any
 
 from cosim.config import ConfigError
-from cosim.experiments.runner import RunRecord, RunSpec, check_unique, records_frame, run_specs
+from cosim.experiments.runner import (
+    STATUSES,
+    RunRecord,
+    RunSpec,
+    check_unique,
+    experiment_dir,
+    preflight_specs,
+    raise_if_interrupted,
+    records_frame,
+    run_specs,
+)
 from cosim.scenario import load_scenario
 
 SWEEP_KEYS = ("base", "name", "seeds", "set", "grid", "runs")
@@ -219,10 +229,13 @@ def run_sweep(path_or_sweep: str | Path | Sweep, out_dir: str | Path, scheduler:
     sw = path_or_sweep if isinstance(path_or_sweep, Sweep) else load_sweep(path_or_sweep)
     specs = build_specs(sw, out_dir)
     out = Path(out_dir)
-    out.mkdir(parents=True, exist_ok=True)
-    records = run_specs(specs, scheduler=scheduler, workers=workers, progress=progress,
-                        force=force)
-    write_sweep_tables(records, out, sw.name)
+    preflight_specs(specs)  # every check before anything is written
+    with experiment_dir(out):  # a second sweep into OUT is refused while this one runs
+        out.mkdir(parents=True, exist_ok=True)
+        records = run_specs(specs, scheduler=scheduler, workers=workers, progress=progress,
+                            force=force)
+        write_sweep_tables(records, out, sw.name)  # the statuses, also of a stopped sweep
+    raise_if_interrupted(records)
     return records
 
 
@@ -231,10 +244,11 @@ def write_sweep_tables(records: list[RunRecord], out: Path, name: str = "sweep")
     df.to_csv(out / "sweep.csv", index=False)
     shown = df.drop(columns=[c for c in ("out_dir", "error") if c in df.columns])
     lines = [f"# Sweep {name}", "", f"{len(df)} runs: " + ", ".join(
-        f"{(df['status'] == s).sum()} {s}" for s in ("done", "skipped", "failed")), ""]
+        f"{(df['status'] == s).sum()} {s}" for s in STATUSES if s in ("done", "skipped", "failed")
+        or (df["status"] == s).any()), ""]
     lines.append(markdown_table(shown))
     (out / "sweep.md").write_text("\n".join(lines) + "\n")
-    failed = [r for r in records if r.status == "failed"]
+    failed = [r for r in records if r.status in ("failed", "interrupted")]
     fpath = out / "failures.txt"
     if failed:
         fpath.write_text("\n\n".join(f"{r.key}: {r.error}" for r in failed) + "\n")

@@ -48,7 +48,7 @@ def cmd_run_gui(args: argparse.Namespace) -> int:
     from cosim.gui.view import run_gui
 
     try:
-        return run_and_report(args, lambda sc: run_gui(sc, out_dir=args.out,
+        return run_and_report(args, lambda sc, out: run_gui(sc, out_dir=out,
                                                        progress=not args.quiet,
                                                        options=_options(args)))
     except DisplayError as err:

@@ -1,7 +1,5 @@
 """Runs on the real SUMO: Dask cluster results equal serial runs, skipping, failure isolation."""
 
-import shutil
-
 import pandas as pd
 import pytest
 
@@ -47,21 +45,27 @@ def test_local_cluster_equals_serial_and_reruns_skip(tmp_path):
     assert [r.summary["collisions"] for r in again] == [r.summary["collisions"] for r in par]
 
 
-def test_failed_run_is_reported_and_others_finish(tmp_path, ring_net):
-    net_dir = tmp_path / "net"
-    net_dir.mkdir()
-    shutil.copy(ring_net, net_dir / "ring.net.xml")
+BAD_NET = """<net version="1.20">
+  <edge id="a" from="j0" to="j1" priority="1">
+    <lane id="a_0" index="0" speed="13.9" length="500.00" shape="0.00,0.00 500.00,0.00"/>
+  </edge>
+</net>
+"""
+"""passes cosim's checks (a <net> with a drivable lane) but SUMO refuses it (no junctions)"""
+
+
+def test_failed_run_is_reported_and_others_finish(tmp_path):
+    (tmp_path / "ring.net.xml").write_text(BAD_NET)
     good = load_scenario(None, {"duration": 10.0, "fleet.vehicles": 20,
                                 "population.exact_counts": [], "mode": "cfm"})
-    bad = load_scenario(None, {"duration": 10.0, "fleet.vehicles": 20,
+    bad = load_scenario(None, {"duration": 10.0, "fleet.vehicles": 5,
                                "population.exact_counts": [], "mode": "cfm",
-                               "network.net": str(net_dir / "ring.net.xml")})
-    shutil.rmtree(net_dir)  # the network vanishes after validation: the run fails
+                               "network.net": str(tmp_path / "ring.net.xml")})
     specs = [RunSpec("bad", bad, tmp_path / "runs" / "bad-seed1"),
              RunSpec("good", good, tmp_path / "runs" / "good-seed1")]
     recs = run_specs(specs, scheduler="serial", progress=False)
     assert [r.status for r in recs] == ["failed", "done"]
-    assert "ring.net.xml" in recs[0].error
+    assert "TraCIException" in recs[0].error  # SUMO refused the network
     assert not recs[0].ok
     assert recs[1].ok
     assert (tmp_path / "runs" / "good-seed1" / "metadata.json").is_file()

@@ -63,7 +63,7 @@ def test_failure_keeps_partial_results_marked_incomplete(tmp_path, monkeypatch):
     with pytest.raises(RunIncomplete) as exc:
         eng.run()
     meta = json.loads((tmp_path / "metadata.json").read_text())
-    assert meta["complete"] is False and meta["status"].startswith("failed")
+    assert meta["complete"] is False and meta["status"] == "interrupted"  # Ctrl-C, not a failure
     assert meta["simulated_time_s"] == pytest.approx(20.0)
     assert (tmp_path / "vehicles.parquet").is_file()  # what was done is kept
     assert exc.value.results.summary["simulated_time_s"] == meta["simulated_time_s"]

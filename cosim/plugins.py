@@ -1,0 +1,106 @@
+"""Plugins (``cosim --plugin FILE.py|MODULE``): loaded here, and on every Dask worker.
+
+A plugin is a Python file or an importable module, typically one that registers an FCW
+algorithm (:mod:`cosim.fcw.registry`). :func:`load_plugin` imports it in this process and
+remembers it (:func:`loaded`). A study or sweep on Dask registers :class:`CosimPlugins` on the
+cluster (:func:`register_on`): a Dask ``WorkerPlugin`` that carries each plugin *file's source*
+(uploaded with the plugin, so the workers need no shared file system) and each module *name*
+(imported on the worker, which must have it installed). Every worker, including one that joins
+or is restarted later, writes the files into its local directory and imports them under the
+same module names before it runs a task, so the scenario's algorithm name and its parameter
+class unpickle on the worker as they do here. A plugin is imported once per worker process
+(a second sweep with the same file does not import it again).
+"""
+
+from __future__ import annotations
+
+import hashlib
+import importlib
+import importlib.util
+import sys
+from pathlib import Path
+from typing import Any
+
+from cosim.config import ConfigError
+
+_LOADED: list[tuple[str, str]] = []
+"""(kind, what): ("file", absolute path) or ("module", name), in load order"""
+_SOURCES: dict[str, str] = {}
+"""module name -> digest of the source it was loaded from (files)"""
+
+
+def load_plugin(name: str) -> None:
+    """Import a plugin by file path or module name (it may register FCW algorithms)."""
+    path = Path(name)
+    if name.endswith(".py"):
+        if not path.is_file():
+            raise ConfigError("--plugin", name, "no such file")
+        _exec_file(path.stem, path.read_bytes(), str(path))
+        entry = ("file", str(path.resolve()))
+    else:
+        try:
+            importlib.import_module(name)
+        except ImportError as err:
+            raise ConfigError("--plugin", name, f"cannot be imported ({err})") from None
+        entry = ("module", name)
+    if entry not in _LOADED:
+        _LOADED.append(entry)
+
+
+def _exec_file(module_name: str, source: bytes, path: str) -> None:
+    digest = hashlib.sha256(source).hexdigest()
+    if _SOURCES.get(module_name) == digest and module_name in sys.modules:
+        return  # this very file is loaded already
+    spec = importlib.util.spec_from_file_location(module_name, path)
+    module = importlib.util.module_from_spec(spec)
+    sys.modules[module_name] = module
+    spec.loader.exec_module(module)
+    _SOURCES[module_name] = digest
+
+
+def loaded() -> list[tuple[str, str]]:
+    """The plugins loaded in this process (what :func:`register_on` sends to a cluster)."""
+    return list(_LOADED)
+
+
+try:
+    from distributed.diagnostics.plugin import WorkerPlugin as _WorkerPlugin
+except ImportError:  # pragma: no cover - dask[distributed] is a dependency
+    _WorkerPlugin = object
+
+
+class CosimPlugins(_WorkerPlugin):
+    """A Dask worker plugin that loads cosim plugins on every worker (module docstring)."""
+
+    def __init__(self, plugins: list[tuple[str, str]]):
+        self.files: list[tuple[str, bytes]] = []
+        self.modules: list[str] = []
+        for kind, what in plugins:
+            if kind == "file":
+                self.files.append((Path(what).name, Path(what).read_bytes()))
+            else:
+                self.modules.append(what)
+        digest = hashlib.sha256(repr((self.files, self.modules)).encode()).hexdigest()[:16]
+        self.name = f"cosim-plugins-{digest}"
+
+    def setup(self, worker: Any = None) -> None:
+        base = Path(getattr(worker, "local_directory", None) or ".") / "cosim-plugins"
+        for fname, source in self.files:
+            d = base / hashlib.sha256(source).hexdigest()[:16]
+            d.mkdir(parents=True, exist_ok=True)
+            path = d / fname
+            if not path.is_file() or path.read_bytes() != source:
+                path.write_bytes(source)
+            _exec_file(Path(fname).stem, source, str(path))
+        for name in self.modules:
+            importlib.import_module(name)
+
+
+def register_on(client, plugins: list[tuple[str, str]] | None = None) -> str | None:
+    """Register the plugins (default: those loaded here) on the cluster of ``client``."""
+    plugins = loaded() if plugins is None else plugins
+    if not plugins:
+        return None
+    p = CosimPlugins(plugins)
+    client.register_plugin(p, name=p.name)
+    return p.name
