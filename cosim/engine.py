@@ -40,6 +40,7 @@ from cosim.metrics import headway_and_ttc
 from cosim.rundir import RunDir
 from cosim.scenario import Scenario, dump_scenario, validate_network
 from cosim.sumo_bridge import Aftermath, DriverType, SumoBridge, sumo_version
+from cosim.sumo_bridge.aftermath import G
 
 SEED_STREAMS = ("population", "routes", "aftermath", "driver", "radio", "fcw", "misc")
 """One numpy Generator per concern, spawned from the run's seed in this order (append only)."""
@@ -80,6 +81,8 @@ COLLISION_COLUMNS = [
     "victim_wrecked", "victim_lane_change_age", "collider_thw", "collider_gap",
     "collider_speed_cosim", "time", "collider", "victim", "collider_class", "victim_class",
     "collider_speed", "victim_speed", "lane", "pos", "type", "pile_up", "block_until",
+    "collider_wrecked", "collider_speed_after", "victim_speed_after", "collider_delta_v",
+    "victim_delta_v", "collider_slide", "victim_slide",
 ]
 """collisions.parquet before attribution (which adds at_fault, at_fault_class, cause, f_*)"""
 
@@ -130,8 +133,13 @@ class Engine:
         self.pop: Population = sample_population(
             n, scenario.population, self.speed_limit, self.rng["population"])
         cp = scenario.collisions
+        # a wreck slides to rest at the tyre's limit, mu g (cosim.sumo_bridge.aftermath)
         self.aftermath = Aftermath(self.bridge, cp.block_min, cp.block_max, cp.reinsert_delay,
-                                   cp.reinsert_gap, self.rng["aftermath"])
+                                   cp.reinsert_gap, self.rng["aftermath"],
+                                   restitution=cp.restitution,
+                                   decel=float(scenario.vehicle.friction_mu) * G, stop=cp.stop)
+        self._crash_events: list = []  # the aftermath's CrashEvent of each crash row
+        self._wrecks_send = scenario.radio.wrecks_broadcast
         self.t = 0.0
         self.steps_done = 0
         self.crash_rows: list[dict[str, Any]] = []
@@ -274,8 +282,14 @@ class Engine:
                 "collider_class": CLASSES[cls[c.collider]], "victim_class": CLASSES[cls[c.victim]],
                 "collider_speed": c.collider_speed, "victim_speed": c.victim_speed,
                 "lane": c.lane, "pos": c.pos, "type": c.type, "pile_up": ev.pile_up,
-                "block_until": ev.block_until,
+                "block_until": ev.block_until,  # final values: _finish_crash_rows
+                "collider_wrecked": bool(ev.collider_wrecked),
+                "collider_speed_after": ev.collider_speed_after,
+                "victim_speed_after": ev.victim_speed_after,
+                "collider_delta_v": ev.collider_delta_v, "victim_delta_v": ev.victim_delta_v,
+                "collider_slide": ev.collider_slide, "victim_slide": ev.victim_slide,
             })
+            self._crash_events.append(ev)
         self._collided_now = np.asarray(rows, np.int64)
         if self.fcw_on:
             self.episodes.reset(np.asarray(rows))
@@ -363,8 +377,9 @@ class Engine:
             t = self.t = bridge.t
             self.steps_done += 1
             self._collided_now = none
-            if collisions and self.steps_done > 1:  # the first step only inserts the fleet
-                events = aftermath.on_collisions(collisions, t)
+            if (collisions or bridge.wreck_contacts) and self.steps_done > 1:
+                # (the first step only inserts the fleet)
+                events = aftermath.on_collisions(collisions, t, bridge.wreck_contacts)
                 if events:
                     self._record_crashes(events)
             _, back = aftermath.update(t)
@@ -380,6 +395,8 @@ class Engine:
                     pull()
                 if dil or self.scripts:
                     drive()
+            if aftermath.any_sliding:  # after the drivers' speeds: a wreck's overrides its 0
+                self._slide(t)
             if sampled:
                 observe(k)
             if tracing:
@@ -387,6 +404,20 @@ class Engine:
             if bar is not None and int(t) > last_bar:
                 bar.update(int(t) - last_bar)
                 last_bar = int(t)
+
+    def _slide(self, t: float) -> None:
+        """Sliding wrecks: their speed for the next step (the aftermath commands SUMO), into
+        cosim's own speed and acceleration arrays too (dil) so that every observer sees it."""
+        rows, v, a = self.aftermath.slide(t, self.sc.step_length)
+        if rows.size and self.sc.mode == "dil":
+            self.dyn.speed[rows] = v
+            self.dyn.accel[rows] = a
+
+    def _finish_crash_rows(self) -> None:
+        """What became known after a crash (slides, removal times) into its row."""
+        for row, ev in zip(self.crash_rows, self._crash_events):
+            row["collider_slide"], row["victim_slide"] = ev.collider_slide, ev.victim_slide
+            row["block_until"] = ev.block_until if math.isfinite(ev.block_until) else math.nan
 
     def _place(self, placement: list[tuple[str, float, float]]) -> None:
         if len(placement) != self.pop.n:
@@ -489,7 +520,9 @@ class Engine:
             self.warnings.update(self.t, ttc_true, self._collided_now)  # no-op with none open
         if not self.radio_on:
             return
-        self.radio.set_truth_curvature(self.t, st.x, st.y, v, a, st.heading, st.curvature, on)
+        # wrecks keep sending (radio.wrecks_broadcast): every vehicle on the road is a sender
+        self.radio.set_truth_curvature(self.t, st.x, st.y, v, a, st.heading, st.curvature,
+                                       st.active if self._wrecks_send else on)
         if k % self._fcw_every:
             return
         if self._fcw_fused is not None and self.fused:
@@ -632,6 +665,7 @@ class Engine:
         sc = self.sc
         from cosim.metrics import attribute_collisions, summary_tables
 
+        self._finish_crash_rows()
         raw = pd.DataFrame(self.crash_rows, columns=COLLISION_COLUMNS)
         collisions = attribute_collisions(raw, sc.attribution)
         self.warnings.close(self.t)
@@ -666,7 +700,10 @@ class Engine:
             "pending_insertion_at_end": int(self.bridge.state.pending.sum()),
             "wrecks_at_end": int(self.bridge.state.wrecked.sum()),
             "removed_after_crash": int(self.aftermath.removed_total),
+            # drivers that re-entered the road; insertions SUMO refused (each tried again)
             "reinserted": int(self.aftermath.reinserted_total),
+            "insertion_attempts": int(self.aftermath.insertion_attempts),
+            "insertion_retries": int(self.bridge.failed_insertions.sum()),
             "mean_speed_at_end": float(np.nanmean(self.bridge.state.speed[self.bridge.state.active]))
             if self.bridge.state.active.any() else math.nan,
             "distance_total_km": round(float(self.bridge.state.odometer.sum()) / 1000, 3),

@@ -101,15 +101,28 @@ class CollisionParams:
     """The aftermath of a crash (MODEL.md section 2)."""
 
     block_min: float = 10.0
-    """s, shortest time the crashed vehicles stay and block the lane"""
+    """s, shortest time the crashed vehicles stay and block the lane, counted from when each has
+    come to rest"""
     block_max: float = 20.0
     """s, longest; the time is uniform in [block_min, block_max], one draw per crash"""
     reinsert_delay: float = 5.0
     """s between removal and the first attempt to re-insert the driver"""
     reinsert_gap: float = 60.0
-    """m, a re-inserted vehicle goes into the middle of the largest gap if it is at least this long"""
+    """m, a re-inserted vehicle goes into the largest gap if it is at least this long (and its
+    room passes SUMO's insertion checks, cosim.sumo_bridge.aftermath)"""
+    stop: str = "slide"
+    """how a crashed pair comes to rest: "slide" (a momentum exchange with ``restitution``, then
+    each wreck slides to rest at the tyre's friction, ``[vehicle] friction_mu`` x g) or
+    "instant" (both stop within one step: cosim before issue 14); the block time counts from
+    rest in both"""
+    restitution: float = 0.1
+    """coefficient of restitution of the impact: 0.1, medium- and high-speed vehicle collisions
+    (Howard, Bomar & Bare 1993, SAE 931842; Monson & Germane 1999, SAE 1999-01-0097)"""
 
     def __post_init__(self) -> None:
+        check(self.stop in ("slide", "instant"), "stop", self.stop,
+              "must be 'slide' or 'instant'")
+        check_range("restitution", self.restitution, 0.0, 1.0)
         check_range("block_min", self.block_min, 0.0, 3600.0)
         check(self.block_max >= self.block_min, "block_max", self.block_max,
               f"must be >= block_min ({self.block_min:g})")

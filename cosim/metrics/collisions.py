@@ -14,6 +14,8 @@ collider_distracted         bool: collider's driver was distracted (eyes off roa
 victim_accel                float, m/s^2: victim's acceleration at the crash (< 0 braking)
 victim_emergency            bool: victim was in its FCW emergency state (default False)
 victim_wrecked              bool: victim had already crashed and stood as a wreck (default False)
+collider_wrecked            bool: the collider was already a wreck, sliding or pushed into the
+                            victim by a crash behind it (default False)
 victim_lane_change_age      float, s: time since the victim changed lane into the collider's lane
                             (NaN/inf: no such lane change); or a bool column ``victim_cut_in``
 collider_thw                float, s: collider's time headway shortly before the crash (the
@@ -23,7 +25,10 @@ collider_emergency          bool: collider was in its emergency state (default F
 
 Factors (all reported as bool columns ``f_<cause>``, several can hold at once):
 
-- ``pile-up``: the victim was already a wreck;
+- ``pile-up``: the victim was already a wreck, or the collider was (a wreck sliding or pushed
+  into a vehicle ahead: crashes are physical events, the wrecks of a crash slide to rest after
+  the impact, :mod:`cosim.sumo_bridge.aftermath`; such a crash belongs to the pile-up that set
+  the wreck moving, not to the wreck's driver);
 - ``cut-in``: the victim changed lane into the collider's lane within ``cut_in_window`` s;
 - ``distraction``: the collider was distracted;
 - ``leader-hard-braking``: the victim braked at least ``hard_brake_decel`` or was in its emergency
@@ -134,7 +139,8 @@ def attribute_collisions(events: pd.DataFrame, params: AttributionParams | None 
     accel = _col(events, "victim_accel")
     thw = _col(events, "collider_thw", np.nan)
     v_emerg = _col(events, "victim_emergency", False, bool)
-    wrecked = _col(events, "victim_wrecked", False, bool)
+    wrecked = _col(events, "victim_wrecked", False, bool) | _col(
+        events, "collider_wrecked", False, bool)
     if "victim_cut_in" in events.columns:
         cut_in = _col(events, "victim_cut_in", dtype=bool)
     else:

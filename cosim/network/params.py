@@ -41,6 +41,11 @@ class RadioParams:
     track_timeout: float = 1.0
     """s: a track whose last reception is older than this is stale and dropped (ours: 10 BSM
     periods; at PER 0.3 ten losses in a row have probability 6e-6)"""
+    wrecks_broadcast: bool = True
+    """a crashed vehicle's V2V unit keeps sending BSMs while it slides and stands as a wreck
+    (MODEL.md 2: it is what lets FCW see a stopped wreck; the unit has power, a crash at these
+    speeds does not destroy it). False: wrecks fall silent at the crash (cosim before issue 14),
+    and a follower's track of a wreck expires after ``track_timeout``"""
     max_curvature: float = 0.2
     """1/m: bound on the path curvature yaw_rate / speed used for extrapolation (a car's
     minimum turning radius is about 5 m); guards against a noisy yaw rate at crawling speed"""
