@@ -42,7 +42,8 @@ from cosim.scenario import Scenario, dump_scenario, validate_network
 from cosim.sumo_bridge import Aftermath, DriverType, SumoBridge, sumo_version
 from cosim.sumo_bridge.aftermath import G
 
-SEED_STREAMS = ("population", "routes", "aftermath", "driver", "radio", "fcw", "misc")
+SEED_STREAMS = ("population", "routes", "aftermath", "driver", "radio", "fcw", "misc",
+                "perception")
 """One numpy Generator per concern, spawned from the run's seed in this order (append only)."""
 
 
@@ -179,6 +180,7 @@ class Engine:
                                np.array([float(x) for x in scalars], np.float64))
         self._fcw_min_speed = float(sc.fcw.min_speed)
         self._alert_drivers = sc.mode == "dil" and sc.fcw.driver_response
+        self._realert = bool(sc.fcw.realert)
         # the driver model's bool and float state matrices, which the fused FCW step's alert
         # writes (empty stand-ins when no driver responds)
         if self._alert_drivers:
@@ -212,7 +214,9 @@ class Engine:
         self.a_max = dynamics.max_acceleration(vp)
         self.b_max = dynamics.max_deceleration(vp)
         self.driver = DriverModel(self.pop, sc.driver, sc.step_length, self.rng["driver"],
-                                  self.a_max, self.b_max)
+                                  self.a_max, self.b_max,
+                                  throttle_gain=dynamics.throttle_gain(vp),
+                                  noise_rng=self.rng["perception"])
         self.dyn = dynamics.init_state(self.pop.n, sc.fleet.depart_speed, vp)
         # s, when each driver last had its eyes off the road (collision attribution)
         self.last_distracted = np.full(self.pop.n, -np.inf)
@@ -544,10 +548,15 @@ class Engine:
         vh = v[hosts]
         alert_h = self.fcw_eval(rng_, vh, a[hosts], est.speed, est.accel)
         alert = host_alerts(self.pop.n, hosts, alert_h, est.valid, v, self.sc.fcw.min_speed)
-        new = self.episodes.update(self.t, alert)
+        held = alert
+        if self._alert_drivers and not self._realert:
+            # a driver responding to its warning (pending or braking) stays in that episode
+            held = alert | (self.episodes.in_episode
+                            & (self.driver.alert_pending | self.driver.emergency))
+        new = self.episodes.update(self.t, held)
         if self._alert_drivers:
-            # every alert (not only a new warning episode) calls the driver's emergency state
-            self.driver.alert(alert, self.t)
+            # a new warning alerts its driver (with fcw.realert: every alert cycle does)
+            self.driver.alert(alert if self._realert else new, self.t)
         if k % (10 * self._fcw_every) == 0:  # tracking error sampled once a second
             self.radio.record_tracking_error(self.t, hosts, targets, st.x[targets],
                                              st.y[targets], v[targets], est=est)
@@ -579,7 +588,7 @@ class Engine:
         if code >= 0:  # a built-in algorithm: the whole step in one call
             bad, hosts, targets, est, valid, rng_, ok, rows, accepted = fcw_step(
                 code, par, self._fcw_min_speed, ep.in_episode, ep.off_since, ep._threshold,
-                self._alert_drivers, *self._alert_bf, on, st.leader, v, a, st.x, st.y, t,
+                self._alert_drivers, self._realert, *self._alert_bf, on, st.leader, v, a, st.x, st.y, t,
                 *radio.estimate_kernel_args())
         else:
             bad, hosts, targets, est, valid, rng_, vh, ah = fcw_prepare(
@@ -591,7 +600,8 @@ class Engine:
                     alert_h = self.fcw_eval(rng_, vh, ah, est[2], est[3])
                 ok, rows, accepted = fcw_finish(
                     hosts, alert_h, valid, v, self._fcw_min_speed, t, ep.in_episode,
-                    ep.off_since, ep._threshold, self._alert_drivers, *self._alert_bf)
+                    ep.off_since, ep._threshold, self._alert_drivers, self._realert,
+                    *self._alert_bf)
         if bad >= 0:
             raise IndexError(f"host {hosts[bad]} / target {targets[bad]} out of range")
         if not ok:

@@ -33,7 +33,15 @@ import numba
 import numpy as np
 
 from cosim.driver import _kernels as _dk
-from cosim.driver._kernels import B_DISTRACTED, F_PEDAL, driver_alert, driver_step, stamp_where
+from cosim.driver._kernels import (
+    B_DISTRACTED,
+    B_EMERGENCY,
+    B_PENDING,
+    F_PEDAL,
+    driver_alert,
+    driver_step,
+    stamp_where,
+)
 from cosim.dynamics import _kernels as _yk
 from cosim.dynamics._kernels import step_kernel
 from cosim.fcw import _kernels as _fk
@@ -152,16 +160,24 @@ def _prepare(on, leader, v, a, x, y, t, jlast, sub, sub_index, ring, ring_on, ri
 
 @numba.njit(cache=True)
 def _finish(hosts, alert_h, valid, v, min_speed, t, in_episode, off_since, threshold, respond,
-            b, f):
+            realert, b, f):
     n = in_episode.size
     none = np.zeros(0, np.int64)
     alert = host_alerts_kernel(n, hosts, alert_h, valid, v, min_speed)
     if alert.size != n:
         return False, none, none
-    new_rows = _rows_of(episodes_update_kernel(t, alert, in_episode, off_since, threshold))
+    if respond and not realert:
+        # a driver responding to its warning (alert pending or braking) stays in that episode
+        held = alert.copy()
+        for r in range(n):
+            if in_episode[r] and (b[B_PENDING, r] or b[B_EMERGENCY, r]):
+                held[r] = True
+    else:
+        held = alert
+    new_rows = _rows_of(episodes_update_kernel(t, held, in_episode, off_since, threshold))
     if not respond:
         return True, new_rows, none
-    rows = _rows_of(alert)
+    rows = _rows_of(alert) if realert else new_rows
     out = np.empty(rows.size, np.int64)
     acc = driver_alert(rows, t, b, f, out)
     return True, new_rows, out[:acc]
@@ -213,18 +229,21 @@ def _build_fcw(digest: int):
 
     @numba.njit(cache=True)
     def fcw_finish(hosts, alert_h, valid, v, min_speed, t, in_episode, off_since, threshold,
-                   respond, b, f):
+                   respond, realert, b, f):
         """host_alerts -> episode update -> (with ``respond``) the drivers' alert. Returns
         whether the host rows were in range, the rows with a new warning (ascending) and the
-        rows whose drivers accepted the alert."""
+        rows whose drivers accepted the alert. Without ``realert`` (the default rule) only a
+        new warning alerts its driver, and a driver responding to a warning (alert pending or
+        braking) stays in that warning's episode; with it every alert cycle alerts the driver
+        again (the rule before issue 14)."""
         ok, new_rows, accepted = _finish(hosts, alert_h, valid, v, min_speed, t, in_episode,
-                                         off_since, threshold, respond, b, f)
+                                         off_since, threshold, respond, realert, b, f)
         if digest < 0:
             ok = False
         return ok, new_rows, accepted
 
     @numba.njit(cache=True)
-    def fcw_step(code, par, min_speed, in_episode, off_since, threshold, respond, b, f, on,
+    def fcw_step(code, par, min_speed, in_episode, off_since, threshold, respond, realert, b, f, on,
                  leader, v, a, x, y, t, jlast, sub, sub_index, ring, ring_on, ring_j, seed,
                  comm2, per, nakagami, fading2, pairs, gap_hist, n_gap, phase, buf, buf_tref,
                  buf_slot, length, period, t0, timeout, constant_speed, max_curvature):
@@ -240,7 +259,7 @@ def _build_fcw(digest: int):
             return bad, hosts, targets, est, valid, rng, True, none, none
         alert_h = _builtin_alert(code, par, rng, vh, ah, est[2], est[3])
         ok, new_rows, accepted = _finish(hosts, alert_h, valid, v, min_speed, t, in_episode,
-                                         off_since, threshold, respond, b, f)
+                                         off_since, threshold, respond, realert, b, f)
         return bad, hosts, targets, est, valid, rng, ok, new_rows, accepted
 
     return fcw_prepare, fcw_finish, fcw_step

@@ -35,19 +35,23 @@ import numpy as np
 F_PEDAL, F_A_REF, F_A_FILT, F_ALERT_TIME, F_EM_SINCE = 0, 1, 2, 3, 4
 F_P_GAP, F_P_VL, F_P_V, F_MEM_GAP, F_MEM_VL, F_SWITCH_END, F_E_PREV = 5, 6, 7, 8, 9, 10, 11
 F_TAU, F_ALPHA, F_BETA, F_V0, F_S0, F_OFFSET = 12, 13, 14, 15, 16, 17
-F_RING = 18
+F_WS, F_WL, F_NZ_S, F_NZ_L = 18, 19, 20, 21  # estimation-error processes and this step's normals
+F_RING = 22
 # int8 rows
 I_STATE, I_FOOT, I_CLS = 0, 1, 2
 # bool rows
-B_DISTRACTED, B_EMERGENCY, B_PENDING, B_MEM_OK, B_E_FRESH, B_FILL_D, B_FILL_F = range(7)
+B_DISTRACTED, B_EMERGENCY, B_PENDING, B_MEM_OK, B_E_FRESH, B_FILL_D, B_FILL_F, B_CAPTURED = range(8)
+N_B = 8
 # int64 entries of idx
 X_D_POS, X_F_POS, X_D_LEN, X_F_LEN, X_RES = 0, 1, 2, 3, 4
 X_MEMORY, X_ANTICIPATION, X_OWN_DELAYED, X_HOLD, X_COMFORTABLE = 5, 6, 7, 8, 9
-N_IDX = 10
+X_GLANCE_HOLD, X_PEDAL_EQ, X_GRADED, X_NOISE, X_G_START, X_G_LEN = 10, 11, 12, 13, 14, 15
+N_IDX = 16
 # float64 entries of par
 (P_DT, P_INV_A, P_INV_B, P_B_MAX, P_DELTA, P_T, P_SWITCH, P_ALERT_T, P_MIN_EM, P_STOP,
- P_HOLD_GAP, P_RANGE, P_RANGE_DIS, P_RATE_MAX, P_KP, P_KD, P_INV_W, P_INV_H) = range(18)
-N_PAR = 18
+ P_HOLD_GAP, P_RANGE, P_RANGE_DIS, P_RATE_MAX, P_KP, P_KD, P_INV_W, P_INV_H,
+ P_PERI, P_LOOM, P_VS, P_SIGR, P_NZ_A, P_NZ_B, P_EM_RATE, P_G_INV_H, P_G_FLOOR) = range(27)
+N_PAR = 27
 
 EPS = 1e-6  # s, tolerance of time comparisons (as the reference)
 MIN_GAP = 0.01  # m, IDM gap floor (cosim.driver.idm default)
@@ -150,12 +154,27 @@ def driver_step(t, speed, accel, gap, leader_speed, present, f, i8, b, idx, par,
     kd = par[P_KD]
     inv_w = par[P_INV_W]
     inv_h = par[P_INV_H]
+    peri = par[P_PERI]
+    loom = par[P_LOOM]
+    vs = par[P_VS]
+    sigr = par[P_SIGR]
+    nz_a = par[P_NZ_A]
+    nz_b = par[P_NZ_B]
+    em_rate = par[P_EM_RATE]
+    g_inv_h = par[P_G_INV_H]
+    g_floor = par[P_G_FLOOR]
+    glance_hold = idx[X_GLANCE_HOLD] != 0
+    pedal_eq = idx[X_PEDAL_EQ] != 0
+    graded = idx[X_GRADED] != 0
+    noise = idx[X_NOISE] != 0
+    g_start = idx[X_G_START]
+    g_len = idx[X_G_LEN]
     d_pos = idx[X_D_POS]
     f_pos = idx[X_F_POS]
     n_d = idx[X_D_LEN]
     n_f = idx[X_F_LEN]
     res = idx[X_RES]
-    memory = idx[X_MEMORY] != 0
+    memory = idx[X_MEMORY] != 0 or idx[X_GLANCE_HOLD] != 0
     anticipation = idx[X_ANTICIPATION] != 0
     own_delayed = idx[X_OWN_DELAYED] != 0
     hold = idx[X_HOLD] != 0
@@ -172,6 +191,11 @@ def driver_step(t, speed, accel, gap, leader_speed, present, f, i8, b, idx, par,
     alert_time = f[F_ALERT_TIME]
     alpha_row = f[F_ALPHA]
     b_distracted = b[B_DISTRACTED]
+    b_captured = b[B_CAPTURED]
+    w_s = f[F_WS]
+    w_l = f[F_WL]
+    nz_s = f[F_NZ_S]
+    nz_l = f[F_NZ_L]
     b_e_fresh = b[B_E_FRESH]
     b_emergency = b[B_EMERGENCY]
     b_fill_d = b[B_FILL_D]
@@ -197,20 +221,36 @@ def driver_step(t, speed, accel, gap, leader_speed, present, f, i8, b, idx, par,
     v0 = f[F_V0]
     for i in range(n):
         v = speed[i]
-        dis = b_distracted[i]
+        dis = b_distracted[i] and not b_captured[i]
         # 2. field of view (and distracted memory)
         g = gap[i]
-        seen = present[i] and g <= (rng_dis if dis else rng_att)
+        vl_true = leader_speed[i]
+        if glance_hold and dis and present[i] and g <= peri and v - vl_true >= loom * g:
+            # peripheral looming catches the eyes back to the road for the rest of the episode
+            b_captured[i] = True
+            dis = False
+        if glance_hold and dis:
+            seen = False  # eyes off the road: the view is the remembered leader
+        else:
+            seen = present[i] and g <= (rng_dis if dis else rng_att)
+        if noise:  # HDM estimation errors (unit-variance Ornstein-Uhlenbeck processes)
+            w_s[i] = nz_a * w_s[i] + nz_b * nz_s[i]
+            w_l[i] = nz_a * w_l[i] + nz_b * nz_l[i]
+            g_est = g * math.exp(vs * w_s[i])
+            vl_est = vl_true + g * sigr * w_l[i]
+        else:
+            g_est = g
+            vl_est = vl_true
         if memory:
             blind = dis and (not seen) and b_mem_ok[i]
             mem_gap[i] += (mem_vl[i] - v) * dt if blind else 0.0
             if seen:
-                mem_gap[i] = g
-                mem_vl[i] = leader_speed[i]
+                mem_gap[i] = g_est
+                mem_vl[i] = vl_est
             b_mem_ok[i] = seen or blind
             if seen:
-                s_gap = g
-                s_vl = leader_speed[i]
+                s_gap = g_est
+                s_vl = vl_est
             elif blind:
                 s_gap = _max(mem_gap[i], 0.0)
                 s_vl = mem_vl[i]
@@ -218,8 +258,8 @@ def driver_step(t, speed, accel, gap, leader_speed, present, f, i8, b, idx, par,
                 s_gap = inf
                 s_vl = v
         elif seen:
-            s_gap = g
-            s_vl = leader_speed[i]
+            s_gap = g_est
+            s_vl = vl_est
         else:
             s_gap = inf
             s_vl = v
@@ -277,7 +317,10 @@ def driver_step(t, speed, accel, gap, leader_speed, present, f, i8, b, idx, par,
         a_f = acc * inv_w
         a_filt[i] = a_f
         da = a_ref - a_f
-        e = da * (inv_a if da >= 0.0 else inv_b)
+        if pedal_eq:
+            e = da * inv_b
+        else:
+            e = da * (inv_a if da >= 0.0 else inv_b)
         e = _max(_min(e, 1.0), -1.0)
         if b_e_fresh[i]:
             e_prev[i] = e
@@ -289,8 +332,14 @@ def driver_step(t, speed, accel, gap, leader_speed, present, f, i8, b, idx, par,
         dp = rate * dt
         dp = dp + kd * (e - e_prev[i])
         e_prev[i] = e
+        if pedal_eq and (pedal[i] > 0.0 or (pedal[i] == 0.0 and dp > 0.0)):
+            # on (or onto) the throttle: the same acceleration per unit of error as the brake
+            gain = _interp(v, xp, fp, slopes, g_start, g_len, g_inv_h)
+            dp = dp * (b_max / _max(gain, g_floor))
         ped = pedal[i] + dp
         ped = _max(_min(ped, 1.0), -1.0)
+        if glance_hold and dis:
+            ped = pedal[i]  # looking away: the foot stays where it was
         # 6. pedal switch
         foot = i_foot[i]
         if t_switch > 0.0:
@@ -320,22 +369,41 @@ def driver_step(t, speed, accel, gap, leader_speed, present, f, i8, b, idx, par,
                     b_pending[i] = False
                     alert_time[i] = np.nan
                     switch_end[i] = -inf
+        if graded:  # the graded response acts on the live view (braking is a tracking task)
+            x_gap, x_vl, x_v, x_att = s_gap, s_vl, v, s_att
+        else:
+            x_gap, x_vl, x_v, x_att = d_gap, d_vl, d_v, d_att
+        x_finite = math.isfinite(x_gap)
         if em:
             if t - em_since[i] >= min_em - EPS:
-                attentive = d_att > 0.5
+                attentive = x_att > 0.5
                 safe = attentive and (
-                    math.isinf(d_gap) or (d_v <= d_vl and d_gap > s0)
+                    math.isinf(x_gap) or (x_v <= x_vl and x_gap > s0)
                 )
-                if comfortable and not safe and attentive and finite_gap:
-                    closing = _max(d_v - d_vl, 0.0)
-                    room = d_gap - s0 - closing * T
+                if comfortable and not safe and attentive and x_finite:
+                    closing = _max(x_v - x_vl, 0.0)
+                    room = x_gap - s0 - closing * T
                     need = closing * closing / (2.0 * room) if room > 0.0 else inf
                     safe = need <= beta[i]
                 if v <= stop or safe:
                     em = False
                     em_since[i] = np.nan
             if em:
-                ped = -1.0
+                if graded:
+                    # brake as hard as the perceived threat needs, building up at brake_jerk
+                    if x_att > 0.5:
+                        need = 0.0
+                        if x_finite:
+                            closing = _max(x_v - x_vl, 0.0)
+                            room = x_gap - s0 - closing * T
+                            need = closing * closing / (2.0 * room) if room > 0.0 else inf
+                    else:
+                        need = beta[i]  # nothing seen yet: a comfortable brake
+                    target = -_min(need * inv_b, 1.0)
+                    prev = _min(pedal[i], 0.0)
+                    ped = _min(_max(target, prev - em_rate * dt), prev + em_rate * dt)
+                else:
+                    ped = -1.0
                 foot = -1
                 switch_end[i] = -inf
         b_emergency[i] = em

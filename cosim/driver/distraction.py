@@ -1,5 +1,12 @@
 """Episodic distraction (MODEL.md 4.4): an alternating renewal process per driver.
 
+Episode law (``DriverParams.glance_duration``): ``"lognormal"`` (default since issue 14:
+median 1.1 s, log-sd 0.58, mean 1.30 s, 15 % over 2 s; see DriverParams.glance_median) or the
+old ``"exponential"`` law described next. The attentive periods are Exp with the mean that keeps
+the stationary share f (for the lognormal default: 1.30 s x 97 / 3 = 42 s). The equilibrium
+residual of a lognormal episode, for drivers that start distracted, is U * D with D drawn from
+the length-biased law lognormal(mu + sigma^2, sigma).
+
 Each driver alternates attentive periods and eyes-off-road episodes, independently of the
 others, in continuous time (event times are kept exactly; the state is read at each step):
 
@@ -52,11 +59,19 @@ class Distraction:
         params: DriverParams,
         rng: np.random.Generator,
         distracted: np.ndarray | None = None,
+        captured: np.ndarray | None = None,
     ):
         self.rng = rng
         self.fraction = float(params.distracted_fraction)
-        self.d_min = float(params.distraction_min_duration)
-        self.d_mean = float(params.distraction_mean_duration)
+        self.lognormal = params.glance_duration == "lognormal"
+        self.mu = float(np.log(params.glance_median))
+        self.sigma = float(params.glance_sigma)
+        if self.lognormal:
+            self.d_min = 0.0
+            self.d_mean = float(np.exp(self.mu + 0.5 * self.sigma**2))
+        else:
+            self.d_min = float(params.distraction_min_duration)
+            self.d_mean = float(params.distraction_mean_duration)
         self.a_mean = (
             self.d_mean * (1.0 - self.fraction) / self.fraction if self.fraction > 0 else np.inf
         )
@@ -68,7 +83,10 @@ class Distraction:
                                  f"{distracted.shape} {distracted.dtype}")
             distracted[:] = False
         self.distracted = distracted
-        """(n,) bool, eyes off the road now"""
+        """(n,) bool, eyes off the road now (the episode process)"""
+        self.captured = np.zeros(n, dtype=bool) if captured is None else captured
+        """(n,) bool, the current episode was cut short by peripheral looming (set by the driver
+        kernel; cleared here whenever a row's phase changes)"""
         self.phase_end = np.full(n, np.nan)
         """(n,) s, when the current phase ends; NaN until the row is started"""
         self._unstarted = n > 0
@@ -76,6 +94,8 @@ class Distraction:
         """s, earliest phase end of all rows (-inf while some row is not started)"""
 
     def _episode(self, size: int) -> np.ndarray:
+        if self.lognormal:
+            return self.rng.lognormal(self.mu, self.sigma, size)
         return self.d_min + self.rng.exponential(self.d_mean - self.d_min, size)
 
     def _attentive(self, size: int) -> np.ndarray:
@@ -90,7 +110,12 @@ class Distraction:
         dis = self.rng.random(k) < self.fraction
         left = self._attentive(k)
         nd = int(dis.sum())
-        if nd:
+        if nd and self.lognormal:
+            # equilibrium residual of a lognormal(mu, s) episode: U * D with D length-biased,
+            # and the length-biased lognormal is lognormal(mu + s^2, s)
+            length = self.rng.lognormal(self.mu + self.sigma**2, self.sigma, nd)
+            left[dis] = self.rng.uniform(0.0, 1.0, nd) * length
+        elif nd:
             in_min = self.rng.random(nd) < self.d_min / self.d_mean
             res = np.where(
                 in_min,
@@ -99,6 +124,7 @@ class Distraction:
             )
             left[dis] = res
         self.distracted[rows] = dis
+        self.captured[rows] = False
         self.phase_end[rows] = t + left
         if k:
             self.next_end = min(self.next_end, float((t + left).min()))
@@ -115,6 +141,7 @@ class Distraction:
         rows = rows[self.distracted[rows]]
         if rows.size:
             self.distracted[rows] = False
+            self.captured[rows] = False
             end = t + self._attentive(rows.size)
             self.phase_end[rows] = end
             self.next_end = min(self.next_end, float(end.min()))
@@ -125,6 +152,7 @@ class Distraction:
         self.update(t)  # start everyone first, so the forced episode is not overwritten
         rows = np.asarray(rows, dtype=np.intp).reshape(-1)
         self.distracted[rows] = True
+        self.captured[rows] = False
         self.phase_end[rows] = t + float(duration)
         if rows.size:
             self.next_end = min(self.next_end, t + float(duration))
@@ -154,6 +182,7 @@ class Distraction:
                 dur[~was] = self._episode(rows.size - nd)
                 end[rows] += dur
             self.distracted[rows] = ~was
+            self.captured[rows] = False
             rows = rows[end[rows] <= t]  # only these can still be due
         self.next_end = float(self.phase_end.min()) if self.phase_end.size else np.inf
         return self.distracted

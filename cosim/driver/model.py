@@ -120,7 +120,8 @@ def _rows(rows) -> np.ndarray:
 class _DriverBase:
     """What both implementations share: validation, the step counts, distract()."""
 
-    def __init__(self, population, params: DriverParams, dt: float, a_max: float, b_max: float):
+    def __init__(self, population, params: DriverParams, dt: float, a_max: float, b_max: float,
+                 throttle_gain=None, noise_rng=None):
         if not dt > 0:
             raise ValueError(f"dt = {dt!r} is invalid: must be > 0 s")
         if not (a_max > 0 and b_max > 0):
@@ -136,6 +137,25 @@ class _DriverBase:
         self.switch_time = _steps(params.pedal_switch_time, dt, "pedal_switch_time") * self.dt
         self.filter_steps = max(1, _steps(params.accel_filter_window, dt, "accel_filter_window"))
         self.alert_reaction_time = float(params.alert_reaction_time)
+        # the throttle's acceleration per unit of pedal over speed (equal-gain pedal loop);
+        # without the vehicle's table: a_max at every speed
+        if throttle_gain is None:
+            throttle_gain = (np.array([0.0, 100.0]), np.array([self.a_max, self.a_max]))
+        gv, gg = (np.asarray(x, dtype=float) for x in throttle_gain)
+        if gv.ndim != 1 or gv.size < 2 or gv.shape != gg.shape or gv[0] != 0.0 or not (
+                np.allclose(np.diff(gv), gv[1] - gv[0]) and gv[1] > gv[0]):
+            raise ValueError("throttle_gain must be (speeds, gains) on a uniform grid from 0 m/s")
+        self.gain_v, self.gain = gv, gg
+        self.gain_floor = 0.05 * self.b_max  # m/s^2: a gain table's dead spot never divides by ~0
+        # HDM estimation errors: w <- a w + b N(0, 1) per step, the exact AR(1) of a
+        # unit-variance Ornstein-Uhlenbeck process with correlation time tau_e
+        self.noise = bool(params.perception_noise) and (
+            params.gap_error > 0 or params.inverse_ttc_error > 0)
+        if self.noise and noise_rng is None:
+            raise ValueError("perception_noise needs a random generator (noise_rng)")
+        self.noise_rng = noise_rng
+        self.nz_a = float(np.exp(-self.dt / params.noise_correlation_time))
+        self.nz_b = float(np.sqrt(1.0 - self.nz_a * self.nz_a))
 
     @property
     def distracted(self) -> np.ndarray:
@@ -191,13 +211,17 @@ class DriverModel(_DriverBase):
         rng: np.random.Generator,
         a_max: float,
         b_max: float,
+        throttle_gain: tuple[np.ndarray, np.ndarray] | None = None,
+        noise_rng: np.random.Generator | None = None,
     ):
-        super().__init__(population, params, dt, a_max, b_max)
+        if noise_rng is None:  # the perception errors' own stream, derived from rng
+            noise_rng = rng.spawn(1)[0]
+        super().__init__(population, params, dt, a_max, b_max, throttle_gain, noise_rng)
         n = self.n
         n_d, n_f = self.delay_steps, self.filter_steps
         f = np.zeros((K.F_RING + 4 * n_d + n_f, n))
         i8 = np.zeros((3, n), dtype=np.int8)
-        b = np.zeros((7, n), dtype=bool)
+        b = np.zeros((K.N_B, n), dtype=bool)
         self._f, self._i8, self._b = f, i8, b
         f[K.F_TAU] = population.tau
         f[K.F_ALPHA] = population.alpha
@@ -209,12 +233,18 @@ class DriverModel(_DriverBase):
         self.v0, self.s0, self.cls = f[K.F_V0], f[K.F_S0], i8[K.I_CLS]
 
         fis = ArrayFuzzy(self.cls, params)
-        self._table = K.curve_table(fis._xp, fis._fp)
+        gv, gg = self.gain_v, self.gain
+        self._table = np.ascontiguousarray(np.concatenate(
+            [K.curve_table(fis._xp, fis._fp), K.curve_table(gv, gg)], axis=1))
         f[K.F_OFFSET] = fis.offset
         res = int(params.fuzzy_resolution)
-        if self._table.shape[1] != 3 * res:
+        if self._table.shape[1] != 3 * res + gv.size:
             raise ValueError("fuzzy curve table: unexpected size")  # pragma: no cover
-        self._attention = Distraction(n, params, rng, distracted=b[K.B_DISTRACTED])
+        self._attention = Distraction(n, params, rng, distracted=b[K.B_DISTRACTED],
+                                      captured=b[K.B_CAPTURED])
+        self._noise_rows = f[K.F_NZ_S:K.F_NZ_L + 1]
+        if self.noise:  # the error processes start in their stationary law
+            f[K.F_WS:K.F_WL + 1] = self.noise_rng.standard_normal((2, n))
 
         self.pedal = f[K.F_PEDAL]
         self.a_ref = f[K.F_A_REF]
@@ -249,6 +279,12 @@ class DriverModel(_DriverBase):
         idx[K.X_OWN_DELAYED] = params.delay_own_speed
         idx[K.X_HOLD] = params.standstill_hold
         idx[K.X_COMFORTABLE] = params.emergency_exit_comfortable
+        idx[K.X_GLANCE_HOLD] = params.glance_model == "hold"
+        idx[K.X_PEDAL_EQ] = params.pedal_gain == "equal"
+        idx[K.X_GRADED] = params.alert_response == "graded"
+        idx[K.X_NOISE] = self.noise
+        idx[K.X_G_START] = 3 * res
+        idx[K.X_G_LEN] = gv.size
         self._idx = idx
         par = np.zeros(K.N_PAR)
         par[K.P_DT] = self.dt
@@ -269,6 +305,15 @@ class DriverModel(_DriverBase):
         par[K.P_KD] = params.kd
         par[K.P_INV_W] = 1.0 / n_f
         par[K.P_INV_H] = (res - 1) / 2.0
+        par[K.P_PERI] = params.peripheral_range
+        par[K.P_LOOM] = params.looming_threshold
+        par[K.P_VS] = params.gap_error
+        par[K.P_SIGR] = params.inverse_ttc_error
+        par[K.P_NZ_A] = self.nz_a
+        par[K.P_NZ_B] = self.nz_b
+        par[K.P_EM_RATE] = params.brake_jerk / self.b_max
+        par[K.P_G_INV_H] = 1.0 / (gv[1] - gv[0])
+        par[K.P_G_FLOOR] = self.gain_floor
         self._par = par
         self._ends_distraction = bool(params.alert_ends_distraction)
         self._args = (f, i8, b, idx, par, self._table)
@@ -281,6 +326,8 @@ class DriverModel(_DriverBase):
         att = self._attention
         if not t < att.next_end:
             att.update(t)
+        if self.noise:
+            self.noise_rng.standard_normal(out=self._noise_rows)
 
     def kernel_args(self) -> tuple:
         """The state matrices and constants :func:`cosim.driver._kernels.driver_step` takes

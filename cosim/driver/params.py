@@ -80,10 +80,51 @@ class DriverParams:
     """m, vision range while eyes are off the road (our choice: "a few metres", MODEL.md 4.4)"""
     distracted_fraction: float = 0.03
     """stationary share of drivers distracted at any moment (the paper's 3 %)"""
+    glance_model: str = "hold"
+    """what a driver does during an eyes-off-road episode (MODEL.md 4.4):
+    ``"hold"`` (default): the pedal stays where it was, the delayed view carries the last seen
+    leader (assumed at its last seen speed), and only strong looming inside the peripheral range
+    catches the eyes back (``peripheral_range``, ``looming_threshold``); drivers hold or reduce
+    speed while looking away (Morgenstern, Schott & Krems 2020, Safety Science 128:104740).
+    ``"free_flow"``: the December 2026 behaviour (an unseen leader is free road, the driver
+    speeds up towards v0 with a ``distracted_range`` view), kept to reproduce old results"""
+    glance_duration: str = "lognormal"
+    """law of the episode length: ``"lognormal"`` (default; median ``glance_median``, log-sd
+    ``glance_sigma``: off-road glance durations are right-skewed, lognormal-like, Taoka 1990 ITE
+    J. 60(10):35; Horrey & Wickens 2007 TRR 2018:22) or ``"exponential"`` (the old law:
+    ``distraction_min_duration`` + Exp(``distraction_mean_duration`` - min))"""
+    glance_median: float = 1.1
+    """s, median eyes-off-road glance (lognormal law). Ours, from the literature's scale:
+    typical off-road glances 1-1.5 s, and the NHTSA visual-manual guidelines (2013, 78 FR
+    24818) accept tasks whose glances stay under 2 s in 85 % of cases. With glance_sigma 0.58:
+    mean 1.30 s, P(> 2 s) = 15 %, P(> 4 s) = 1.3 %"""
+    glance_sigma: float = 0.58
+    """log-standard deviation of the lognormal glance (ours, see glance_median: chosen so that
+    the 85th percentile is 2.0 s)"""
     distraction_mean_duration: float = 3.0
-    """s, mean eyes-off-road episode (ours; glances > 2 s raise crash risk, Klauer et al. 2006)"""
+    """s, mean eyes-off-road episode of the ``"exponential"`` law (ours, December 2026)"""
     distraction_min_duration: float = 1.0
-    """s, shortest episode: episodes are min + exponential (ours, see distraction module)"""
+    """s, shortest episode of the ``"exponential"`` law: min + exponential (ours)"""
+    peripheral_range: float = 40.0
+    """m, ``"hold"`` glances: a leader this close is in the driver's peripheral vision. Lamble,
+    Laakso & Summala 1999 (Ergonomics 42:807) measured peripheral detection of a closing lead at
+    20 and 40 m following distances; 40 m is the longer one (beyond it nothing is claimed)"""
+    looming_threshold: float = 0.25
+    """1/s, ``"hold"`` glances: a closing leader inside ``peripheral_range`` whose inverse TTC
+    (closing speed / gap, the relative looming rate) reaches this catches the eyes back to the
+    road. Lamble et al. 1999: with the eyes on a display far in the periphery drivers detected
+    a decelerating lead at TTC about 4 s (6-8 s with the eyes on the road): 1 / 4 s"""
+    perception_noise: bool = True
+    """estimation errors of the Human Driver Model (Treiber, Kesting & Helbing 2006, Physica A
+    360:71, section 2.2): the perceived gap is s exp(Vs w_s), the perceived leader speed
+    v_l + s sigma_r w_l, with w_s, w_l independent Wiener processes of correlation time
+    ``noise_correlation_time`` (stationary variance 1); False: the noiseless perception"""
+    gap_error: float = 0.1
+    """Vs, coefficient of variation of the gap estimate (HDM, Treiber et al. 2006: 0.1)"""
+    inverse_ttc_error: float = 0.01
+    """1/s, sigma_r, standard deviation of the inverse-TTC estimate (HDM: 0.01 /s)"""
+    noise_correlation_time: float = 20.0
+    """s, correlation time of the estimation errors (HDM: 20 s)"""
     delay_own_speed: bool = False
     """IDM uses the own speed perceived reaction_time ago (True) or the current one (False).
     True: the whole scene is 1.4 s old; drivers with tau < ~1.6 s then oscillate behind a
@@ -99,13 +140,35 @@ class DriverParams:
     stopped far behind a standing one, e.g. at the start of a run, drives up to it)"""
     alert_ends_distraction: bool = True
     """an FCW alert brings the eyes back to the road at once (ours)"""
-    pedal_rate_max: float = 2.0
-    """1/s, pedal rate per unit fuzzy output: full travel 0 -> 1 in 0.56 s at the curve's
-    peak 0.89 (ours, tuned with cosim.dynamics; emergency braking bypasses it: pedal -1 at once)"""
+    pedal_gain: str = "equal"
+    """``"equal"`` (default): the pedal loop has the same gain in acceleration on both pedals:
+    the error is normalised by b_max whatever its sign, and the pedal rate is scaled by
+    b_max / G, G the acceleration per unit of the pedal the foot is on (b_max for the brake, the
+    throttle's gain at the current speed for the throttle: the driver knows its car). ``"legacy"``:
+    the December 2026 loop (error / a_max or / b_max by sign, pedal rate in pedal units), where
+    a unit of brake is ~7x a unit of throttle at 15 m/s and the loop rings at 2-3 Hz"""
+    pedal_rate_max: float = 0.5
+    """1/s, pedal rate per unit fuzzy output (at the brake's gain; ours). 0.5 since issue 14,
+    chosen with the kinematic-response scenario (cosim.experiments.kinematics, dil, no noise):
+    with the equal-gain loop, 1.5 /s still rings (7-15 jerk sign changes at launch, 12.6
+    m/s^3), 1.0 /s rings at launch (8 changes), 0.5 /s settles without a limit cycle after
+    the leader appears (1 change, max |jerk| 5 m/s^3). The legacy loop used 2.0"""
     kp: float = 0.3
     """1/s, proportional gain of the PD term: pedal rate per unit normalised error (ours)"""
     kd: float = 0.4
     """dimensionless, derivative gain: pedal rate per unit rate of normalised error (ours)"""
+    alert_response: str = "graded"
+    """what an alerted driver does after alert_reaction_time (MODEL.md 4.4): ``"graded"``
+    (default) brakes with the deceleration the perceived threat needs (closing speed^2 over twice
+    the room left after one more reaction time, within b_max), building up at ``brake_jerk``,
+    and releases once that need is at most the comfortable beta (warnings speed the release of
+    the accelerator, not the deceleration chosen: Lee, McGehee, Brown & Reyes 2002, Human
+    Factors 44:314; braking scales with the threat: Markkula et al. 2016, AAP 95:209);
+    ``"full"``: the reference study's literal hard braking (pedal -1 at once)"""
+    brake_jerk: float = 10.0
+    """m/s^3, graded response: the brake builds up at most this fast (ours: the critical-jerk
+    level of naturalistic emergency braking, about 10 m/s^3, Bagdadi & Varhelyi 2011, AAP
+    43:1359); full braking (8 m/s^2) is reached 0.8 s after onset"""
     emergency_exit_comfortable: bool = True
     """the emergency state also ends once stopping behind the perceived leader needs no more than
     the comfortable deceleration beta (ours, see cosim.driver.model step 7)"""
@@ -137,6 +200,23 @@ class DriverParams:
                     lo_open=True)
         check_range("distraction_min_duration", self.distraction_min_duration, 0.0,
                     self.distraction_mean_duration)
+        check(self.glance_model in ("hold", "free_flow"), "glance_model", self.glance_model,
+              "must be 'hold' or 'free_flow'")
+        check(self.glance_duration in ("lognormal", "exponential"), "glance_duration",
+              self.glance_duration, "must be 'lognormal' or 'exponential'")
+        check_range("glance_median", self.glance_median, 0.0, 600.0, lo_open=True)
+        check_range("glance_sigma", self.glance_sigma, 0.0, 5.0)
+        check_range("peripheral_range", self.peripheral_range, 0.0, 10_000.0)
+        check_range("looming_threshold", self.looming_threshold, 0.0, 100.0, lo_open=True)
+        check_range("gap_error", self.gap_error, 0.0, 2.0)
+        check_range("inverse_ttc_error", self.inverse_ttc_error, 0.0, 10.0)
+        check_range("noise_correlation_time", self.noise_correlation_time, 0.0, 1e6,
+                    lo_open=True)
+        check(self.pedal_gain in ("equal", "legacy"), "pedal_gain", self.pedal_gain,
+              "must be 'equal' or 'legacy'")
+        check(self.alert_response in ("graded", "full"), "alert_response", self.alert_response,
+              "must be 'graded' or 'full'")
+        check_range("brake_jerk", self.brake_jerk, 0.0, 1000.0, lo_open=True)
         check_range("pedal_rate_max", self.pedal_rate_max, 0.0, 100.0, lo_open=True)
         check_range("kp", self.kp, 0.0, 100.0)
         check_range("kd", self.kd, 0.0, 10.0)

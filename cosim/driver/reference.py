@@ -8,6 +8,8 @@ both give identical pedal, state, foot, a_ref, perceived view and emergency arra
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
 from cosim.driver.delay import DelayLine, MovingAverage
@@ -61,8 +63,12 @@ class ReferenceDriverModel(_DriverBase):
         rng: np.random.Generator,
         a_max: float,
         b_max: float,
+        throttle_gain: tuple[np.ndarray, np.ndarray] | None = None,
+        noise_rng: np.random.Generator | None = None,
     ):
-        super().__init__(population, params, dt, a_max, b_max)
+        if noise_rng is None:  # the perception errors' own stream, derived from rng
+            noise_rng = rng.spawn(1)[0]
+        super().__init__(population, params, dt, a_max, b_max, throttle_gain, noise_rng)
         n = self.n
         self.tau = np.asarray(population.tau, dtype=float)
         self.cls = np.asarray(population.cls, dtype=np.int8)
@@ -75,6 +81,8 @@ class ReferenceDriverModel(_DriverBase):
         self._delay = DelayLine(4, n, self.delay_steps)
         self._filter = MovingAverage(n, self.filter_steps)
         self._attention = Distraction(n, params, rng)
+        self._captured = self._attention.captured
+        self._w = self.noise_rng.standard_normal((2, n)) if self.noise else np.zeros((2, n))
         self._scene = np.empty((4, n))
         self._mem_gap = np.full(n, np.inf)  # m, remembered gap (distracted_memory)
         self._mem_vl = np.zeros(n)  # m/s, remembered leader speed
@@ -191,15 +199,34 @@ class ReferenceDriverModel(_DriverBase):
             The model's ``pedal`` array (do not modify; copy to keep).
         """
         p = self.params
+        hold_glance = p.glance_model == "hold"
         # 1-2. attention and field of view
-        distracted = self._attention.update(t)
-        if distracted.any():
-            vis = np.where(distracted, p.distracted_range, p.attentive_range)
+        distracted = self._attention.update(t) & ~self._captured
+        if hold_glance:
+            # a closing leader looming fast inside the peripheral range catches the eyes back
+            catch = distracted & leader_present & (gap <= p.peripheral_range) & (
+                speed - leader_speed >= p.looming_threshold * gap)
+            self._captured |= catch
+            distracted = distracted & ~catch
+        if hold_glance:
+            seen = leader_present & (gap <= p.attentive_range) & ~distracted
         else:
-            vis = p.attentive_range
-        seen = leader_present & (gap <= vis)
+            if distracted.any():
+                vis = np.where(distracted, p.distracted_range, p.attentive_range)
+            else:
+                vis = p.attentive_range
+            seen = leader_present & (gap <= vis)
+        if self.noise:
+            # HDM estimation errors (Treiber, Kesting & Helbing 2006): gap s exp(Vs w_s),
+            # leader speed v_l + s sigma_r w_l, w unit-variance Ornstein-Uhlenbeck processes
+            z = self.noise_rng.standard_normal((2, self.n))
+            self._w = self.nz_a * self._w + self.nz_b * z
+            x = p.gap_error * self._w[0]
+            g_true = gap
+            gap = g_true * np.array([math.exp(v) for v in x.tolist()])  # libm's exp, as the kernel
+            leader_speed = leader_speed + g_true * p.inverse_ttc_error * self._w[1]
         scene = self._scene
-        if p.distracted_memory:
+        if p.distracted_memory or hold_glance:
             # eyes off the road: the driver carries on with the leader it last saw, assumed to
             # keep its last seen speed; the remembered gap changes with the own motion only
             mem_gap, mem_vl, mem_ok = self._mem_gap, self._mem_vl, self._mem_ok
@@ -242,7 +269,10 @@ class ReferenceDriverModel(_DriverBase):
         a_f = self._filter.step(accel)
         self.a_filt = a_f
         da = a_ref - a_f
-        e = da * np.where(da >= 0.0, 1.0 / self.a_max, 1.0 / self.b_max)
+        if p.pedal_gain == "equal":
+            e = da * (1.0 / self.b_max)
+        else:
+            e = da * np.where(da >= 0.0, 1.0 / self.a_max, 1.0 / self.b_max)
         np.minimum(e, 1.0, out=e)  # clip to [-1, 1] (np.clip's wrapper costs ~7 us)
         np.maximum(e, -1.0, out=e)
         if self._any_fresh:
@@ -255,9 +285,17 @@ class ReferenceDriverModel(_DriverBase):
         dp = rate * self.dt
         dp += p.kd * (e - self._e_prev)
         self._e_prev = e
+        if p.pedal_gain == "equal":
+            # on (or onto) the throttle: scaled to the brake's acceleration per unit of pedal
+            thr = (self.pedal > 0.0) | ((self.pedal == 0.0) & (dp > 0.0))
+            if thr.any():
+                gain = np.interp(speed[thr], self.gain_v, self.gain)
+                dp[thr] = dp[thr] * (self.b_max / np.maximum(gain, self.gain_floor))
         ped = self.pedal + dp
         np.minimum(ped, 1.0, out=ped)
         np.maximum(ped, -1.0, out=ped)
+        if hold_glance:
+            np.copyto(ped, self.pedal, where=distracted)  # looking away: the foot stays
         # 6. pedal switch
         foot = self.foot
         if self.switch_time > 0:
@@ -281,8 +319,15 @@ class ReferenceDriverModel(_DriverBase):
             self._alerts_due(t, ped)
         em = self._emergency
         if self._n_emergency:
-            self._emergency_exit(t, speed, d_gap, d_vl, d_v, d_att)
-            ped[em] = -1.0
+            if p.alert_response == "graded":  # on the live view (braking is a tracking task)
+                view = (scene[0].copy(), scene[1].copy(), speed, scene[3].copy())
+            else:
+                view = (d_gap, d_vl, d_v, d_att)
+            self._emergency_exit(t, speed, *view)
+            if p.alert_response == "graded":
+                ped[em] = self._graded_brake(*view)[em]
+            else:
+                ped[em] = -1.0
             foot[em] = -1
             self._switch_end[em] = -np.inf
         self.pedal = ped
@@ -314,6 +359,20 @@ class ReferenceDriverModel(_DriverBase):
             self._switch_end[go] = -np.inf
             self._n_pending = int(self.alert_pending.sum())
             self._n_emergency = int(self._emergency.sum())
+
+    def _graded_brake(self, d_gap, d_vl, d_v, d_att) -> np.ndarray:
+        """(n,) pedal of the graded alert response: the deceleration the perceived threat needs
+        (within b_max), approached at most at brake_jerk from the last pedal."""
+        closing = np.maximum(d_v - d_vl, 0.0)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            room = d_gap - self.s0 - closing * self.reaction_time
+            need = np.where(room > 0.0, closing * closing / (2.0 * room), np.inf)
+        need = np.where(np.isfinite(d_gap), need, 0.0)
+        need = np.where(d_att > 0.5, need, self.beta)
+        target = -np.minimum(need * (1.0 / self.b_max), 1.0)
+        prev = np.minimum(self.pedal, 0.0)
+        step = self.params.brake_jerk / self.b_max * self.dt
+        return np.minimum(np.maximum(target, prev - step), prev + step)
 
     def _emergency_exit(self, t, speed, d_gap, d_vl, d_v, d_att) -> None:
         em = self._emergency

@@ -534,3 +534,20 @@ def simulate(pedal, dt: float, params: VehicleParams, speed0=0.0, grade=0.0,
     dist[1:] = np.cumsum(0.5 * (rec["speed"][1:] + rec["speed"][:-1]) * dt, axis=0)
     rec["distance"] = dist
     return rec
+
+
+def throttle_gain(params: VehicleParams, v_max: float = 70.0, dv: float = 0.5,
+                  pedal: float = 0.3, probe: float = 0.6) -> tuple[np.ndarray, np.ndarray]:
+    """The throttle's acceleration per unit of pedal over speed: what a driver who knows its car
+    expects a throttle movement to do (the driver model's equal-gain pedal loop).
+
+    At each speed of ``0, dv, ..., v_max`` (m/s): the gear the gearbox holds at part throttle
+    ``pedal`` (:func:`init_state`), and there the slope (a(probe) - a(0)) / probe (m/s^2 per
+    unit of throttle) on a level road: the engine torque is linear in the throttle, so this is
+    the throttle's gain until the tyres saturate. Returns (speeds, gains).
+    """
+    v = np.arange(0.0, v_max + 0.5 * dv, dv)
+    gear = init_state(v.size, v, params, pedal=pedal).gear
+    a1 = acceleration(v, gear, np.full(v.size, probe), params)
+    a0 = acceleration(v, gear, np.zeros(v.size), params)
+    return v, (a1 - a0) / probe

@@ -253,6 +253,12 @@ class FcwParams:
     """m/s: no alert while the host is slower (10 km/h, the activation speed of production FCW
     systems; ISO 15623 lets systems stay silent at low speed). Without it a car standing at s0
     behind a stopped car is warned again and again (NHTSA: miss distance 2 m <= 2 m threshold)"""
+    realert: bool = False
+    """False (default): an alert episode is one warning and alerts its driver once; a driver
+    responding to it (alert pending or braking) is not re-alerted and stays in that episode, so
+    its own flickering alert starts no new warning. True: the rule before issue 14, every 0.1 s
+    alert cycle alerts the driver again (measured then: an alerting host re-alerted every
+    0.1 s, one host with 477 warnings in 90 min)"""
     driver_response: bool = True
     """False: shadow mode. Warnings are computed, logged and classified, but the drivers are not
     alerted (how production FCW systems are evaluated in naturalistic driving studies; it also

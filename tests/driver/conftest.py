@@ -30,7 +30,7 @@ def population(cls, tau=None, alpha=2.0, beta=2.0, v0=30.0, s0=2.0) -> Populatio
 
 
 def model(cls=(1,), params: DriverParams | None = None, seed=0, **pop_kw) -> DriverModel:
-    params = params or DriverParams(distracted_fraction=0.0)
+    params = params or DriverParams(perception_noise=False, distracted_fraction=0.0)
     return DriverModel(
         population(cls, **pop_kw), params, 0.1, np.random.default_rng(seed), A_MAX, B_MAX
     )

@@ -58,8 +58,7 @@ def test_distraction_long_run_fraction_is_three_percent():
     assert abs(first - 0.03) < 0.03  # stationary from the start (binomial noise, n = 500)
 
 
-def test_distraction_episode_lengths_and_stationary_start():
-    p = DriverParams(distracted_fraction=0.2)  # more episodes for tighter statistics
+def _episodes(p):
     n, dt = 2000, 0.1
     d = Distraction(n, p, np.random.default_rng(3))
     starts = np.full(n, np.nan)
@@ -76,10 +75,30 @@ def test_distraction_episode_lengths_and_stationary_start():
         starts[on] = t
         starts[off] = np.nan
         prev = s.copy()
-    lengths = np.array(lengths)
+    return np.array(lengths), share
+
+
+def test_distraction_episode_lengths_and_stationary_start_exponential():
+    # the old law: 1 s + Exp(2 s)
+    p = DriverParams(distracted_fraction=0.2, glance_duration="exponential")
+    lengths, share = _episodes(p)
     assert abs(lengths.mean() - 3.0) < 0.1  # whole episodes: mean 3 s
     assert lengths.min() >= 1.0 - 1e-9  # and never shorter than 1 s
     assert abs(np.mean(share[:50]) - 0.2) < 0.02  # no start-up transient
+    assert abs(np.mean(share) - 0.2) < 0.01
+
+
+def test_distraction_lognormal_glances_and_stationary_start():
+    # the default law: lognormal, median 1.1 s, log-sd 0.58 (mean 1.30 s, 15 % over 2 s);
+    # lengths are measured on the 0.1 s step grid, so each is rounded up by up to one step
+    p = DriverParams(distracted_fraction=0.2)
+    lengths, share = _episodes(p)
+    assert abs(np.median(lengths) - 1.1) < 0.1
+    assert abs(lengths.mean() - 1.30) < 0.08
+    assert abs(np.mean(lengths > 2.05) - 0.15) < 0.02
+    # the equilibrium residual start (length-biased lognormal) leaves no start-up transient:
+    # a start in plain lognormal episodes would begin near 0.2 * 1.1 / 1.3
+    assert abs(np.mean(share[:50]) - 0.2) < 0.02
     assert abs(np.mean(share) - 0.2) < 0.01
 
 

@@ -240,7 +240,13 @@ def test_interp_matches_numpy_at_knots_edges_and_nan():
                             np.nextafter(xp[start + 1:start + res], -np.inf),
                             [3.0 * k - 1, 3.0 * k + 1, 3.0 * k, np.nan]])
         got = np.array([K._interp(x, xp, fp, slopes, start, res, inv_h) for x in z])
-        np.testing.assert_array_equal(got, np.interp(z, xp, fp))
+        np.testing.assert_array_equal(got, np.interp(z, xp[:3 * res], fp[:3 * res]))
+    # the throttle-gain segment after the three curves (uniform speed grid from 0 m/s)
+    start, glen = 3 * res, m.gain_v.size
+    z = np.concatenate([m.gain_v, rng.uniform(-5, 150, 2000), [np.nan]])
+    got = np.array([K._interp(x, xp, fp, slopes, start, glen, 1.0 / (m.gain_v[1] - m.gain_v[0]))
+                    for x in z])
+    np.testing.assert_array_equal(got, np.interp(z, m.gain_v, m.gain))
 
 
 def test_power_is_the_kernels():

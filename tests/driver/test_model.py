@@ -75,7 +75,7 @@ def sign_runs(p):
 def test_pedal_switch_leaves_exact_gap(helpers, switch, zeros):
     # free road at 10 m/s: throttle; a stopped car appears 8 m ahead at 3 s: brake;
     # it vanishes at 8 s: back to the throttle
-    m = helpers.model(params=DriverParams(distracted_fraction=0.0, pedal_switch_time=switch))
+    m = helpers.model(params=DriverParams(perception_noise=False, distracted_fraction=0.0, pedal_switch_time=switch))
     r = drive(m, 200, speed=10.0, gap=8.0, vl=0.0, present=lambda k: 30 <= k < 80)
     p = r["pedal"][:, 0]
     assert p[20] > 0
@@ -84,8 +84,11 @@ def test_pedal_switch_leaves_exact_gap(helpers, switch, zeros):
     assert sign_runs(p) == [zeros, zeros]
 
 
+FULL = DriverParams(perception_noise=False, distracted_fraction=0.0, alert_response="full")
+
+
 def test_alert_brakes_exactly_1_3_s_later_from_the_throttle(helpers):
-    m = helpers.model()
+    m = helpers.model(params=FULL)
     r = drive(m, 200, speed=10.0, gap=np.inf, vl=0.0, present=False, alerts=(100,))
     p, s = r["pedal"][:, 0], r["state"][:, 0]
     assert np.all(p[90:111] > 0)  # throttle until 11.0 s
@@ -98,7 +101,7 @@ def test_alert_brakes_exactly_1_3_s_later_from_the_throttle(helpers):
 
 
 def test_alert_while_braking_keeps_normal_braking_until_1_3_s(helpers):
-    m = helpers.model()
+    m = helpers.model(params=FULL)
     # closed loop, 10 m/s towards a stopped car 60 m ahead: the driver starts braking by
     # itself at about 2.9 s; an alert at 3.2 s brings full braking at exactly 4.5 s
     v, a, gap, peds = np.array([10.0]), np.zeros(1), np.array([60.0]), []
@@ -117,8 +120,9 @@ def test_alert_while_braking_keeps_normal_braking_until_1_3_s(helpers):
 
 def test_emergency_exit_when_leader_stops_closing(helpers):
     # closing until 12.0 s, then the leader is faster; alert at 10.0 s (exit rule (b) alone)
-    m = helpers.model(params=DriverParams(distracted_fraction=0.0,
-                                          emergency_exit_comfortable=False))
+    m = helpers.model(params=DriverParams(perception_noise=False, distracted_fraction=0.0,
+                                          emergency_exit_comfortable=False,
+                                          alert_response="full"))
     r = drive(m, 200, speed=12.0, gap=25.0, vl=lambda k: 8.0 if k < 120 else 14.0, alerts=(100,))
     s = r["state"][:, 0]
     # braking from 11.3 s; the opening is seen at 13.4 s: emergency ends there
@@ -129,8 +133,25 @@ def test_emergency_exit_when_leader_stops_closing(helpers):
     assert np.isnan(m.emergency_since[0])
 
 
+def test_graded_emergency_exits_on_the_live_view(helpers):
+    # the same scene with the graded response: the driver brakes on what it sees now, so the
+    # leader pulling away at 12.0 s ends the emergency after the minimum hold (12.3 s), long
+    # before the 1.4 s old view shows it
+    m = helpers.model(params=DriverParams(perception_noise=False, distracted_fraction=0.0,
+                                          emergency_exit_comfortable=False))
+    r = drive(m, 200, speed=12.0, gap=25.0, vl=lambda k: 8.0 if k < 120 else 14.0, alerts=(100,))
+    s = r["state"][:, 0]
+    assert np.all(s[113:123] == EMERGENCY)
+    assert np.all(s[123:] != EMERGENCY)
+    # the driver was braking on its own (pedal near -1); the live threat needs ~0.5 m/s^2, so
+    # the graded brake eases towards it at brake_jerk (0.125 pedal a step with b_max 8)
+    ped = r["pedal"][113:123, 0]
+    assert np.all(ped <= 0) and np.all(ped > -1.0)
+    np.testing.assert_allclose(np.diff(ped)[:5], 0.125)
+
+
 def test_emergency_exit_when_stopped_and_minimum_hold(helpers):
-    m = helpers.model(params=DriverParams(distracted_fraction=0.0,
+    m = helpers.model(params=DriverParams(perception_noise=False, distracted_fraction=0.0,
                                           emergency_exit_comfortable=False))
     # closing forever, the car "stops" at 13.0 s: exit then (held since 11.3 s > 1 s)
     r = drive(m, 160, speed=lambda k: 12.0 if k < 130 else 0.0, gap=25.0, vl=8.0, alerts=(100,))
@@ -163,7 +184,7 @@ def test_repeated_alerts_keep_the_earliest_and_are_ignored_in_emergency(helpers)
 
 
 def test_alert_ends_distraction(helpers):
-    p = DriverParams(distracted_fraction=0.999)  # eyes off the road nearly all the time
+    p = DriverParams(perception_noise=False, distracted_fraction=0.999)  # eyes off the road nearly all the time
     m = helpers.model(params=p)
     drive(m, 5, speed=10.0, gap=20.0, vl=10.0)
     assert m.distracted[0]
@@ -171,7 +192,7 @@ def test_alert_ends_distraction(helpers):
     assert not m.distracted[0]
     assert m.alert_pending[0]
     assert m.alert_time[0] == 0.45
-    p = DriverParams(distracted_fraction=0.999, alert_ends_distraction=False)
+    p = DriverParams(perception_noise=False, distracted_fraction=0.999, alert_ends_distraction=False)
     m = helpers.model(params=p)
     drive(m, 5, speed=10.0, gap=20.0, vl=10.0)
     m.alert(np.array([True]), 0.45)
@@ -183,7 +204,9 @@ def test_field_of_view(helpers):
     m = helpers.model(cls=(1, 1, 1))
     r = drive(m, 20, speed=10.0, gap=np.array([100.0, 149.0, 151.0]), vl=10.0)
     assert list(r["state"][-1]) == [FOLLOWING, FOLLOWING, FREE_FLOW]
-    m = helpers.model(cls=(1, 1, 1), params=DriverParams(distracted_fraction=0.999))
+    # the old glance: a distracted driver sees distracted_range (5 m) ahead
+    m = helpers.model(cls=(1, 1, 1), params=DriverParams(
+        perception_noise=False, distracted_fraction=0.999, glance_model="free_flow"))
     r = drive(m, 20, speed=10.0, gap=np.array([4.0, 6.0, 100.0]), vl=10.0)
     assert m.distracted.all()
     assert list(r["state"][-1]) == [FOLLOWING, FREE_FLOW, FREE_FLOW]
@@ -244,7 +267,7 @@ def test_random_scenes_invariants_and_permutation(seed):
     perm = rng.permutation(n)
     pop_p = Population(pop.tau[perm], pop.cls[perm], pop.alpha[perm], pop.beta[perm],
                        pop.v0[perm], pop.s0[perm], 4.0)
-    par = DriverParams(distracted_fraction=0.0)
+    par = DriverParams(perception_noise=False, distracted_fraction=0.0)
     m = DriverModel(pop, par, DT, np.random.default_rng(0), 3.0, 8.0)
     mp = DriverModel(pop_p, par, DT, np.random.default_rng(0), 3.0, 8.0)
     outs = []
@@ -305,7 +328,7 @@ def test_standstill_hold_and_start_up_delay(helpers):
     assert np.all(r["a_ref"][:64, 0] <= 0.0)
     assert np.all(p[:64] <= 0.0)
     assert r["a_ref"][64, 0] > 0.0  # seen 1.4 s later
-    m = helpers.model(params=DriverParams(distracted_fraction=0.0, standstill_hold=False))
+    m = helpers.model(params=DriverParams(perception_noise=False, distracted_fraction=0.0, standstill_hold=False))
     r = drive(m, 30, speed=0.0, gap=10.0, vl=0.0)
     assert np.all(r["a_ref"][:, 0] > 0.0)  # plain IDM creeps up towards s0
 
@@ -313,7 +336,7 @@ def test_standstill_hold_and_start_up_delay(helpers):
 def test_delay_own_speed_switch(helpers):
     # own speed drops from 15 to 5 m/s at 5.0 s on a free road
     for delayed, first in ((True, 64), (False, 50)):
-        m = helpers.model(params=DriverParams(distracted_fraction=0.0, delay_own_speed=delayed))
+        m = helpers.model(params=DriverParams(perception_noise=False, distracted_fraction=0.0, delay_own_speed=delayed))
         r = drive(m, 80, speed=lambda k: 15.0 if k < 50 else 5.0, gap=np.inf, vl=0.0,
                   present=False)
         a = r["a_ref"][:, 0]

@@ -26,7 +26,7 @@ def fleet(tau, cls):
 def test_followers_settle_at_equilibrium_with_real_dynamics():
     vp = VehicleParams()
     tau, cls = [1.8, 2.5, 3.5], [0, 1, 2]
-    m = DriverModel(fleet(tau, cls), DriverParams(distracted_fraction=0.0), DT,
+    m = DriverModel(fleet(tau, cls), DriverParams(perception_noise=False, distracted_fraction=0.0), DT,
                     np.random.default_rng(0), L.max_acceleration(vp), L.max_deceleration(vp))
     st = L.init_state(3, 20.0, vp)
     gap, vl = np.full(3, 80.0), 15.0
@@ -43,7 +43,8 @@ def test_followers_settle_at_equilibrium_with_real_dynamics():
 def test_alert_brings_full_braking_and_a_stop():
     vp = VehicleParams()
     b_max = L.max_deceleration(vp)
-    m = DriverModel(fleet([2.5], [1]), DriverParams(distracted_fraction=0.0), DT,
+    m = DriverModel(fleet([2.5], [1]), DriverParams(perception_noise=False, distracted_fraction=0.0,
+                                                    alert_response="full"), DT,
                     np.random.default_rng(0), L.max_acceleration(vp), b_max)
     st = L.init_state(1, 25.0, vp)
     decel, gap, states = [], np.array([120.0]), []

@@ -16,13 +16,14 @@ def lead_speed(t):
     return 15.0 if t < T_BRAKE else max(0.0, 15.0 - 7.0 * (t - T_BRAKE))
 
 
-def two_cars(fcw):
+def two_cars(fcw, **driver):
     """Follower (row 0) 55 m behind a leader (row 1) on one lane, both at 15 m/s; the follower
     looks away from 19.5 s for 6 s; the leader brakes hard at 20 s."""
     sc = scenario_from_dict({
         "mode": "dil", "duration": 32.0, "fcw": fcw, "fleet": {"vehicles": 2},
         "network": {"lane_change": False}, "population": {"exact_counts": [0, 2, 0]},
-        "driver": {"distracted_fraction": 0.0}, "radio": {"per": 0.0}})
+        "driver": {"distracted_fraction": 0.0, "perception_noise": False, **driver},
+        "radio": {"per": 0.0}})
     e = Engine(sc, progress=False, placement=[("e0_0", 100.0, 15.0), ("e0_0", 160.0, 15.0)],
                trace_rows=[0, 1])
     e.script(1, lead_speed)
@@ -41,7 +42,7 @@ def test_inattentive_follower_crashes_without_fcw():
 
 
 def test_nhtsa_early_warns_and_follower_brakes_fully_13s_later():
-    res = two_cars("nhtsa-early")
+    res = two_cars("nhtsa-early", alert_response="full")
     assert len(res.collisions) == 0
     w = res.warnings
     assert len(w) >= 1
@@ -55,6 +56,24 @@ def test_nhtsa_early_warns_and_follower_brakes_fully_13s_later():
     assert np.isclose(after["pedal"].iloc[0], -1.0)  # full brake exactly 1.3 s after the alert
     assert (after["state"] == 2).all()  # emergency state
     assert tr["gap"].min() > 2.0
+
+
+def test_graded_response_brakes_as_the_threat_needs_from_13s_and_is_one_warning():
+    res = two_cars("nhtsa-early")  # the default alert_response = "graded"
+    assert len(res.collisions) == 0
+    w = res.warnings
+    assert len(w) == 1  # the driver responding to it is not warned again
+    t_w = float(w["time"].iloc[0])
+    tr = res.traces[res.traces["row"] == 0].set_index("time")
+    react = tr.loc[(tr.index > t_w + 1e-6) & (tr.index < t_w + 1.3 - 1e-6)]
+    assert (react["state"] != 2).all()
+    em = tr.loc[tr["state"] == 2]
+    assert abs(em.index[0] - (t_w + 1.3)) < 1e-6  # braking starts exactly 1.3 s after
+    # the brake builds up at most at brake_jerk (10 m/s^3 / b_max per step)
+    dp = np.diff(em["pedal"].to_numpy())
+    assert dp.min() >= -10.0 / 7.96 * 0.1 - 1e-9
+    assert em["pedal"].min() < -0.5  # a hard stop of the leader needs hard braking ...
+    assert tr["gap"].min() > 0.5
 
 
 def test_shadow_mode_fcw_warns_but_the_follower_does_not_react():
@@ -99,7 +118,10 @@ def test_dil_attentive_30_minutes(dil_attentive, cfm_same_population):
         assert k["p95_abs_accel"] < 2.0
     # every collision (if any) comes with a documented cause
     assert set(res.collisions["cause"]) <= set(CAUSES)
-    assert len(res.collisions) <= 3  # attentive drivers keeping their headway rarely crash
+    # attentive drivers crash rarely. With the HDM estimation errors (issue 14) leaders brake
+    # unexpectedly and short-headway followers with the 1.4 s delay sometimes hit them
+    # (measured: 5 in 30 min at seed 1, every one with a cause); without errors: 0
+    assert len(res.collisions) <= 12
     assert set(res.vehicles["class"].astype(str)) == {"aggressive", "normal", "conservative"}
 
 
