@@ -117,7 +117,7 @@ class Aftermath:
     reinsert_at: np.ndarray = field(init=False)  # (n,) s, when re-insertion may start; inf none
     crashes: list[CrashEvent] = field(default_factory=list)
     removed_total: int = 0
-    reinserted_total: int = 0  # drivers that re-entered the road (SUMO inserted them)
+    _reinserted: int = 0  # drivers seen back on the road (see reinserted_total)
     insertion_attempts: int = 0  # insertions asked of SUMO (re-entries plus refusals)
 
     def __post_init__(self) -> None:
@@ -249,7 +249,7 @@ class Aftermath:
         st = self.bridge.state
         if self._inserting:  # count the drivers SUMO has put on the road since the last step
             on = [r for r in self._inserting if st.active[r]]
-            self.reinserted_total += len(on)
+            self._reinserted += len(on)
             gone = on + [r for r in self._inserting if not st.pending[r]]  # refused: again
             self._inserting.difference_update(gone)
             for r in gone:
@@ -430,7 +430,9 @@ class Aftermath:
                     # the follower is two steps closer by then (the leader gets no such credit)
                     lo_eff += 2.0 * br.dt * v_b
                 v_lim = float(br.lanes.speed[lane]) * d.speed_factor
-                u_max = math.floor(v_lim * 1000) / 1000
+                # below the desired speed: at it SUMO's IDM free-road speed is a hair lower and
+                # SUMO refuses the insertion ("slow lane ahead") when a lane end is near
+                u_max = math.floor((v_lim - 0.01) * 1000) / 1000
                 known = [v for v in (v_a, v_b) if v is not None]
                 if known:
                     u_max = min(u_max, max(known))
@@ -464,6 +466,13 @@ class Aftermath:
                     self._spot_behind = behind
                     return lane, float(0.5 * (p_lo[k] + p_hi[k])), float(u[k])
         return None
+
+    @property
+    def reinserted_total(self) -> int:
+        """Drivers that re-entered the road: SUMO inserted them (attempts it refused are not
+        counted; they are ``bridge.failed_insertions``)."""
+        st = self.bridge.state
+        return self._reinserted + sum(1 for r in self._inserting if st.active[r])
 
     @property
     def waiting(self) -> int:
