@@ -93,8 +93,10 @@ def _ring_scripted_crash(b, lead_speed=5.0, follow_speed=20.0):
 def test_forced_rear_end_collision_and_aftermath(ring_net, bridge_factory):
     n = 8
     b = bridge_factory(ring_net, n, override=True, lane_change=False)
+    # the bridge-level hold / remove / re-insert cycle with the instant stop (the engine's
+    # default slide is tested in test_aftermath_physics.py, where the engine commands it)
     am = Aftermath(b, block_min=10.0, block_max=20.0, reinsert_delay=2.0, reinsert_gap=40.0,
-                   rng=np.random.default_rng(1))
+                   rng=np.random.default_rng(1), stop="instant")
     _ring_scripted_crash(b)
     b.step()
     speeds = np.full(n, 10.0)
@@ -136,7 +138,7 @@ def test_forced_rear_end_collision_and_aftermath(ring_net, bridge_factory):
 def test_wrecks_stay_put_while_blocking(ring_net, bridge_factory):
     n = 4
     b = bridge_factory(ring_net, n, override=True, lane_change=False)
-    am = Aftermath(b, 10.0, 10.0, 1.0, 40.0, np.random.default_rng(2))
+    am = Aftermath(b, 10.0, 10.0, 1.0, 40.0, np.random.default_rng(2), stop="instant")
     _ring_scripted_crash(b)
     b.step()
     positions = []
