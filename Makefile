@@ -19,7 +19,7 @@ $(STAMP): $(BIN)/python pyproject.toml
 install: $(STAMP)
 
 run: $(STAMP)
-	$(BIN)/cosim run $(if $(DURATION),--duration $(DURATION),) --out runs/default
+	$(BIN)/cosim run $(if $(DURATION),--duration $(DURATION),) --out runs/default --force
 
 test: $(STAMP)
 	$(BIN)/python -m pytest
