@@ -588,14 +588,15 @@ class SumoBridge:
                     if on_net is None:
                         on_net = set(self.v.getIDList())
                     if vid in on_net:
-                        known.add(vid)
-                    elif vid in arrived:
+                        # it departed; the next read marks it active (in cfm mode reads can
+                        # be seconds apart: it is not stuck)
+                        continue
+                    if vid in arrived:
                         continue  # it departed and already left (a dead end): the loop below
                 stuck = self.t - self._pending_since[row] > self.pending_timeout
                 if stuck and vid in known:
                     # SUMO keeps refusing it here: take it back and try another gap
                     with contextlib.suppress(self.api.TraCIException):
-                        self._odo_base[row] += max(0.0, self.v.getDistance(vid))
                         self.v.remove(vid, reason=self.api.constants.REMOVE_VAPORIZED)
                 if vid not in known or stuck:
                     self.row_of.pop(vid, None)

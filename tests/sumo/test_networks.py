@@ -101,3 +101,27 @@ def test_odometer_matches_sumo_on_a_dead_end_network(mode, tmp_path):
     # tripinfo writes routeLength with 2 decimals: +-0.005 m per vehicle of the driver
     np.testing.assert_allclose(ours, sumo_m, atol=0.05)
     assert res.summary["distance_total_km"] == pytest.approx(sumo_m.sum() / 1000, abs=1e-3)
+
+
+def test_cfm_reads_seconds_apart_do_not_take_departed_vehicles_back(tmp_path):
+    """In plain cfm mode cosim reads SUMO only every ``headway_every``: a re-inserted vehicle
+    that SUMO has put on the road is still "pending" in cosim's state until then. It must not be
+    taken for an insertion SUMO keeps refusing (pending_timeout, 1 s) and removed: before the
+    fix, with reads 5 s apart on a dead-end network, most re-inserted vehicles were removed
+    while driving (here 82; on the wheel's highway in 300 s 2393 "failed insertions" against
+    104 with reads 1 s apart)."""
+    sc = scenario("motorway_ramp", "cfm", duration=90.0, vehicles=80,
+                  **{"output.headway_every": 5.0})
+    eng = Engine(sc)
+    trip = tmp_path / "tripinfo.xml"
+    eng.bridge._extra += ["--tripinfo-output", str(trip),
+                          "--tripinfo-output.write-unfinished", "true"]
+    res = eng.run()
+    trips = list(ET.parse(trip).getroot().iter("tripinfo"))
+    # SUMO marks a vehicle removed through libsumo "traci" (a run's end: "end")
+    removed_while_driving = [t.get("id") for t in trips
+                             if t.get("vaporized") == "traci" and float(t.get("routeLength")) > 0]
+    assert sum(float(t.get("arrival")) >= 0 for t in trips) >= 10  # drivers came back
+    assert removed_while_driving == []
+    sumo_m, _ = tripinfo_distance(trip, 80)
+    np.testing.assert_allclose(res.vehicles["distance"].to_numpy(), sumo_m, atol=0.05)
