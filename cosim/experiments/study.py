@@ -39,6 +39,7 @@ import numpy as np
 import pandas as pd
 from scipy import stats
 
+from cosim import stop
 from cosim.config import ConfigError
 from cosim.experiments.runner import (
     RunRecord,
@@ -361,11 +362,13 @@ def _run_study(specs: list[RunSpec], base: Scenario, out: Path, scheduler: str,
     agg = aggregate(data.per_run)
     tables = write_tables(data, agg, out)
     kin = None
+    stop.check()  # a signal after the runs: no figures or report from here on (exit 3)
     if kinematics:
         from cosim.experiments.kinematics import kinematic_responses
 
         kin = kinematic_responses(base, out / "kinematics", scheduler=scheduler,
                                   workers=workers, force=force)
+    stop.check()
     figures = write_figures(data, agg, out, base, kin)
     from cosim.report.report import study_report
 
