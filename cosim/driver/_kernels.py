@@ -36,7 +36,8 @@ F_PEDAL, F_A_REF, F_A_FILT, F_ALERT_TIME, F_EM_SINCE = 0, 1, 2, 3, 4
 F_P_GAP, F_P_VL, F_P_V, F_MEM_GAP, F_MEM_VL, F_SWITCH_END, F_E_PREV = 5, 6, 7, 8, 9, 10, 11
 F_TAU, F_ALPHA, F_BETA, F_V0, F_S0, F_OFFSET = 12, 13, 14, 15, 16, 17
 F_WS, F_WL, F_NZ_S, F_NZ_L = 18, 19, 20, 21  # estimation-error processes and this step's normals
-F_RING = 22
+F_DV_HELD = 22  # relative speed perceived at the last action point
+F_RING = 23
 # int8 rows
 I_STATE, I_FOOT, I_CLS = 0, 1, 2
 # bool rows
@@ -50,8 +51,9 @@ N_IDX = 16
 # float64 entries of par
 (P_DT, P_INV_A, P_INV_B, P_B_MAX, P_DELTA, P_T, P_SWITCH, P_ALERT_T, P_MIN_EM, P_STOP,
  P_HOLD_GAP, P_RANGE, P_RANGE_DIS, P_RATE_MAX, P_KP, P_KD, P_INV_W, P_INV_H,
- P_PERI, P_LOOM, P_VS, P_SIGR, P_NZ_A, P_NZ_B, P_EM_RATE, P_G_INV_H, P_G_FLOOR) = range(27)
-N_PAR = 27
+ P_PERI, P_LOOM, P_VS, P_SIGR, P_NZ_A, P_NZ_B, P_EM_RATE, P_G_INV_H, P_G_FLOOR, P_RM_THR,
+ P_WIDTH) = range(29)
+N_PAR = 29
 
 EPS = 1e-6  # s, tolerance of time comparisons (as the reference)
 MIN_GAP = 0.01  # m, IDM gap floor (cosim.driver.idm default)
@@ -163,6 +165,8 @@ def driver_step(t, speed, accel, gap, leader_speed, present, f, i8, b, idx, par,
     em_rate = par[P_EM_RATE]
     g_inv_h = par[P_G_INV_H]
     g_floor = par[P_G_FLOOR]
+    rm_thr = par[P_RM_THR]
+    width = par[P_WIDTH]
     glance_hold = idx[X_GLANCE_HOLD] != 0
     pedal_eq = idx[X_PEDAL_EQ] != 0
     graded = idx[X_GRADED] != 0
@@ -196,6 +200,7 @@ def driver_step(t, speed, accel, gap, leader_speed, present, f, i8, b, idx, par,
     w_l = f[F_WL]
     nz_s = f[F_NZ_S]
     nz_l = f[F_NZ_L]
+    dv_held = f[F_DV_HELD]
     b_e_fresh = b[B_E_FRESH]
     b_emergency = b[B_EMERGENCY]
     b_fill_d = b[B_FILL_D]
@@ -241,6 +246,14 @@ def driver_step(t, speed, accel, gap, leader_speed, present, f, i8, b, idx, par,
         else:
             g_est = g
             vl_est = vl_true
+        if rm_thr > 0.0 and seen:
+            # action points: the perceived relative speed is updated only when it has changed
+            # by more than the visual threshold dv_th = thr s^2 / W since it was last updated
+            dv = v - vl_est
+            th = rm_thr * (g_est * g_est) / width
+            if not abs(dv - dv_held[i]) <= th:
+                dv_held[i] = dv
+            vl_est = v - dv_held[i]
         if memory:
             blind = dis and (not seen) and b_mem_ok[i]
             mem_gap[i] += (mem_vl[i] - v) * dt if blind else 0.0

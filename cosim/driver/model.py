@@ -314,6 +314,8 @@ class DriverModel(_DriverBase):
         par[K.P_EM_RATE] = params.brake_jerk / self.b_max
         par[K.P_G_INV_H] = 1.0 / (gv[1] - gv[0])
         par[K.P_G_FLOOR] = self.gain_floor
+        par[K.P_RM_THR] = params.relative_motion_threshold
+        par[K.P_WIDTH] = params.leader_width
         self._par = par
         self._ends_distraction = bool(params.alert_ends_distraction)
         self._args = (f, i8, b, idx, par, self._table)
@@ -361,6 +363,7 @@ class DriverModel(_DriverBase):
         b[K.B_FILL_D, rows] = True
         b[K.B_FILL_F, rows] = True
         b[K.B_MEM_OK, rows] = False
+        self._f[K.F_DV_HELD, rows] = 0.0
         self._attention.restart_rows(rows)
         self._attention.distracted[rows] = False
         self.pedal[rows] = 0.0

@@ -119,6 +119,18 @@ class DriverParams:
     360:71, section 2.2): the perceived gap is s exp(Vs w_s), the perceived leader speed
     v_l + s sigma_r w_l, with w_s, w_l independent Wiener processes of correlation time
     ``noise_correlation_time`` (stationary variance 1); False: the noiseless perception"""
+    relative_motion_threshold: float = 0.0
+    """rad/s, the smallest rate of change of the leader's visual angle, W |v - v_l| / s^2, at
+    which a driver perceives the relative speed (Hoffmann & Mortimer 1996, AAP 28:415: only
+    above about 0.003 rad/s could drivers scale the relative velocity to a lead vehicle). Action
+    points (Todosiev 1963; Wiedemann 1974): the perceived relative speed is updated only when it
+    differs from the one perceived at the last update by more than dv_th = thr s^2 / W, and is
+    held in between. (Measured on the ring, no distraction, 600 s: perceiving zero relative speed
+    below the threshold gave 17 crashes, subtracting the threshold 186; see the README.)
+    0 switches action points off"""
+    leader_width: float = 1.8
+    """m, W: the width of the leader's rear that the visual angle is taken of (the default car's
+    width, cosim.dynamics.VehicleParams.width)"""
     gap_error: float = 0.1
     """Vs, coefficient of variation of the gap estimate (HDM, Treiber et al. 2006: 0.1)"""
     inverse_ttc_error: float = 0.01
@@ -208,6 +220,8 @@ class DriverParams:
         check_range("glance_sigma", self.glance_sigma, 0.0, 5.0)
         check_range("peripheral_range", self.peripheral_range, 0.0, 10_000.0)
         check_range("looming_threshold", self.looming_threshold, 0.0, 100.0, lo_open=True)
+        check_range("relative_motion_threshold", self.relative_motion_threshold, 0.0, 1.0)
+        check_range("leader_width", self.leader_width, 0.1, 10.0)
         check_range("gap_error", self.gap_error, 0.0, 2.0)
         check_range("inverse_ttc_error", self.inverse_ttc_error, 0.0, 10.0)
         check_range("noise_correlation_time", self.noise_correlation_time, 0.0, 1e6,

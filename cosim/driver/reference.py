@@ -82,6 +82,7 @@ class ReferenceDriverModel(_DriverBase):
         self._filter = MovingAverage(n, self.filter_steps)
         self._attention = Distraction(n, params, rng)
         self._captured = self._attention.captured
+        self._dv_held = np.zeros(n)  # m/s, relative speed perceived at the last action point
         self._w = self.noise_rng.standard_normal((2, n)) if self.noise else np.zeros((2, n))
         self._scene = np.empty((4, n))
         self._mem_gap = np.full(n, np.inf)  # m, remembered gap (distracted_memory)
@@ -143,6 +144,7 @@ class ReferenceDriverModel(_DriverBase):
         self._delay.reset_rows(rows)
         self._filter.reset_rows(rows)
         self._mem_ok[rows] = False
+        self._dv_held[rows] = 0.0
         self._attention.restart_rows(rows)
         self._attention.distracted[rows] = False
         self.pedal[rows] = 0.0
@@ -225,6 +227,17 @@ class ReferenceDriverModel(_DriverBase):
             g_true = gap
             gap = g_true * np.array([math.exp(v) for v in x.tolist()])  # libm's exp, as the kernel
             leader_speed = leader_speed + g_true * p.inverse_ttc_error * self._w[1]
+        thr = p.relative_motion_threshold
+        if thr > 0:
+            # relative motion below the visual threshold (W |dv| / s^2) is not perceived
+            # action points: the perceived relative speed is updated only when it has changed
+            # by more than the visual threshold thr s^2 / W since its last update
+            with np.errstate(invalid="ignore"):
+                dv = speed - leader_speed
+                th = thr * (gap * gap) / p.leader_width
+                update = seen & ~(np.abs(dv - self._dv_held) <= th)
+            np.copyto(self._dv_held, dv, where=update)
+            leader_speed = np.where(seen, speed - self._dv_held, leader_speed)
         scene = self._scene
         if p.distracted_memory or hold_glance:
             # eyes off the road: the driver carries on with the leader it last saw, assumed to

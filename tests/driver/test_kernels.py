@@ -35,9 +35,11 @@ def random_population(n, rng, delta=4.0):
     )
 
 
-def pair(pop, params, seed=0, a_max=3.0, b_max=8.0):
-    ref = ReferenceDriverModel(pop, params, DT, np.random.default_rng(seed), a_max, b_max)
-    fast = DriverModel(pop, params, DT, np.random.default_rng(seed), a_max, b_max)
+def pair(pop, params, seed=0, a_max=3.0, b_max=8.0, throttle_gain=None):
+    ref = ReferenceDriverModel(pop, params, DT, np.random.default_rng(seed), a_max, b_max,
+                               throttle_gain=throttle_gain)
+    fast = DriverModel(pop, params, DT, np.random.default_rng(seed), a_max, b_max,
+                       throttle_gain=throttle_gain)
     return ref, fast
 
 
@@ -115,6 +117,28 @@ def test_every_switch_combination_identical(flags):
     n = 30
     ref, fast = pair(random_population(n, rng), params, seed=3)
     run_pair(ref, fast, rng, 150, n)
+
+
+MODES = (("glance_model", ("free_flow", "hold")), ("pedal_gain", ("legacy", "equal")),
+         ("alert_response", ("full", "graded")), ("perception_noise", (False, True)),
+         ("relative_motion_threshold", (0.0, 0.003)))
+
+
+@pytest.mark.parametrize("choice", list(itertools.product((0, 1), repeat=len(MODES))))
+def test_every_issue14_mode_combination_identical(choice):
+    """The glance, pedal-gain, alert-response, estimation-error and relative-motion options of
+    issue 14, with the real car's throttle-gain table and an aggressive looming threshold so
+    that peripheral capture happens often."""
+    from cosim.dynamics import VehicleParams, throttle_gain
+
+    kw = {name: values[c] for (name, values), c in zip(MODES, choice, strict=True)}
+    params = DriverParams(distracted_fraction=0.3, looming_threshold=0.05,
+                          peripheral_range=60.0, gap_error=0.3, **kw)
+    rng = np.random.default_rng(sum(c << i for i, c in enumerate(choice)) + 100)
+    n = 24
+    ref, fast = pair(random_population(n, rng), params, seed=7,
+                     throttle_gain=throttle_gain(VehicleParams()))
+    run_pair(ref, fast, rng, 120, n)
 
 
 @settings(max_examples=25, deadline=None)
