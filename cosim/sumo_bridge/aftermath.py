@@ -227,10 +227,9 @@ class Aftermath:
         v = np.maximum(0.0, v_old - self.decel * dt)
         st = self.bridge.state
         ids = self.bridge.ids
-        set_speed = self.bridge._set_speed
         for r, vr in zip(rows.tolist(), v.tolist()):
             if ids[r] is not None and st.active[r]:
-                set_speed(ids[r], vr)
+                self.bridge._set_speed(ids[r], vr)
         self.wreck_speed[rows] = v
         self.slid[rows] += v * dt
         st.speed[rows] = v
