@@ -126,6 +126,20 @@ def _interp(z, xp, fp, slopes, start, res, inv_h):
     return y
 
 
+@numba.njit(cache=True, inline="always")
+def _view_safe(gap, vl, v, att, s0, T, beta, comfortable):
+    """The emergency exit rule on one view: attentive and no leader, or a leader not closing
+    beyond s0, or (``comfortable``) stopping behind it needs at most beta."""
+    attentive = att > 0.5
+    safe = attentive and (math.isinf(gap) or (v <= vl and gap > s0))
+    if comfortable and not safe and attentive and math.isfinite(gap):
+        closing = _max(v - vl, 0.0)
+        room = gap - s0 - closing * T
+        need = closing * closing / (2.0 * room) if room > 0.0 else np.inf
+        safe = need <= beta
+    return safe
+
+
 @numba.njit(cache=True)
 def driver_step(t, speed, accel, gap, leader_speed, present, f, i8, b, idx, par, table):
     """One driver step for all rows, in place; see the module docstring for the layout.
@@ -389,15 +403,11 @@ def driver_step(t, speed, accel, gap, leader_speed, present, f, i8, b, idx, par,
         x_finite = math.isfinite(x_gap)
         if em:
             if t - em_since[i] >= min_em - EPS:
-                attentive = x_att > 0.5
-                safe = attentive and (
-                    math.isinf(x_gap) or (x_v <= x_vl and x_gap > s0)
-                )
-                if comfortable and not safe and attentive and x_finite:
-                    closing = _max(x_v - x_vl, 0.0)
-                    room = x_gap - s0 - closing * T
-                    need = closing * closing / (2.0 * room) if room > 0.0 else inf
-                    safe = need <= beta[i]
+                # the delayed view must be safe; the graded response also waits for the live
+                # view (it brakes on it), so IDM never takes over on a stale, rosier view
+                safe = _view_safe(d_gap, d_vl, d_v, d_att, s0, T, beta[i], comfortable)
+                if graded and safe:
+                    safe = _view_safe(x_gap, x_vl, x_v, x_att, s0, T, beta[i], comfortable)
                 if v <= stop or safe:
                     em = False
                     em_since[i] = np.nan

@@ -332,14 +332,13 @@ class ReferenceDriverModel(_DriverBase):
             self._alerts_due(t, ped)
         em = self._emergency
         if self._n_emergency:
+            delayed = (d_gap, d_vl, d_v, d_att)
             if p.alert_response == "graded":  # on the live view (braking is a tracking task)
-                view = (scene[0].copy(), scene[1].copy(), speed, scene[3].copy())
+                live = (scene[0].copy(), scene[1].copy(), speed, scene[3].copy())
+                self._emergency_exit(t, speed, delayed, live)
+                ped[em] = self._graded_brake(*live)[em]
             else:
-                view = (d_gap, d_vl, d_v, d_att)
-            self._emergency_exit(t, speed, *view)
-            if p.alert_response == "graded":
-                ped[em] = self._graded_brake(*view)[em]
-            else:
+                self._emergency_exit(t, speed, delayed)
                 ped[em] = -1.0
             foot[em] = -1
             self._switch_end[em] = -np.inf
@@ -387,11 +386,7 @@ class ReferenceDriverModel(_DriverBase):
         step = self.params.brake_jerk / self.b_max * self.dt
         return np.minimum(np.maximum(target, prev - step), prev + step)
 
-    def _emergency_exit(self, t, speed, d_gap, d_vl, d_v, d_att) -> None:
-        em = self._emergency
-        held = em & (t - self.emergency_since >= self.params.emergency_min_duration - _EPS)
-        if not held.any():
-            return
+    def _view_safe(self, d_gap, d_vl, d_v, d_att) -> np.ndarray:
         safe_view = (d_att > 0.5) & (
             np.isinf(d_gap) | ((d_v <= d_vl) & (d_gap > self.s0))
         )
@@ -402,6 +397,17 @@ class ReferenceDriverModel(_DriverBase):
                 room = d_gap - self.s0 - np.maximum(d_v - d_vl, 0.0) * self.reaction_time
                 need = np.where(room > 0.0, np.maximum(d_v - d_vl, 0.0) ** 2 / (2.0 * room), np.inf)
             safe_view |= (d_att > 0.5) & np.isfinite(d_gap) & (need <= self.beta)
+        return safe_view
+
+    def _emergency_exit(self, t, speed, *views) -> None:
+        """Leave the emergency where every view in ``views`` is safe (or the car stopped)."""
+        em = self._emergency
+        held = em & (t - self.emergency_since >= self.params.emergency_min_duration - _EPS)
+        if not held.any():
+            return
+        safe_view = self._view_safe(*views[0])
+        for view in views[1:]:
+            safe_view &= self._view_safe(*view)
         leave = held & ((speed <= self.params.stop_speed) | safe_view)
         if leave.any():
             em &= ~leave

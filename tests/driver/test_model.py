@@ -133,19 +133,19 @@ def test_emergency_exit_when_leader_stops_closing(helpers):
     assert np.isnan(m.emergency_since[0])
 
 
-def test_graded_emergency_exits_on_the_live_view(helpers):
-    # the same scene with the graded response: the driver brakes on what it sees now, so the
-    # leader pulling away at 12.0 s ends the emergency after the minimum hold (12.3 s), long
-    # before the 1.4 s old view shows it
+def test_graded_emergency_brakes_on_the_live_view_and_exits_when_both_views_are_safe(helpers):
+    # the same scene with the graded response: the brake follows what the driver sees now
+    # (the live need, ~0.5 m/s^2), but the emergency ends only when the 1.4 s old view agrees
+    # (13.4 s, as with full braking), so IDM never takes over on a stale, rosier view
     m = helpers.model(params=DriverParams(perception_noise=False, distracted_fraction=0.0,
                                           emergency_exit_comfortable=False))
     r = drive(m, 200, speed=12.0, gap=25.0, vl=lambda k: 8.0 if k < 120 else 14.0, alerts=(100,))
     s = r["state"][:, 0]
-    assert np.all(s[113:123] == EMERGENCY)
-    assert np.all(s[123:] != EMERGENCY)
-    # the driver was braking on its own (pedal near -1); the live threat needs ~0.5 m/s^2, so
-    # the graded brake eases towards it at brake_jerk (0.125 pedal a step with b_max 8)
-    ped = r["pedal"][113:123, 0]
+    assert np.all(s[113:134] == EMERGENCY)
+    assert s[134] != EMERGENCY
+    # the driver was braking on its own (pedal near -1); the graded brake eases towards the
+    # live need at brake_jerk (0.125 pedal a step with b_max 8)
+    ped = r["pedal"][113:134, 0]
     assert np.all(ped <= 0) and np.all(ped > -1.0)
     np.testing.assert_allclose(np.diff(ped)[:5], 0.125)
 
