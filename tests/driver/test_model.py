@@ -355,3 +355,58 @@ def test_emergency_ends_once_comfortable_braking_suffices(helpers):
     m = helpers.model()
     r = drive(m, 200, speed=12.0, gap=25.0, vl=0.0, alerts=(100,))
     assert np.all(r["state"][113:200, 0] == EMERGENCY)
+
+
+def test_glance_holds_the_pedal_and_the_remembered_leader(helpers):
+    """glance_model = "hold": looking away, the foot stays where it was and the delayed view
+    carries the last seen leader; no looming inside 40 m, so the eyes stay off."""
+    m = helpers.model(cls=(1,), params=DriverParams(perception_noise=False,
+                                                    distracted_fraction=0.0))
+    # following a steady leader 30 m ahead, closing slowly (0.5 m/s: inverse TTC 0.017 /s)
+    drive(m, 100, speed=12.0, gap=30.0, vl=11.5)
+    m.distract(np.array([0]), 100 * DT, 3.0)
+    r = drive(m, 30, speed=12.0, gap=lambda k: 30.0 - 0.05 * (k - 100), vl=11.5, k0=100)
+    ped = r["pedal"][:, 0]
+    assert np.all(ped == ped[0])  # held for the whole 3 s glance
+    assert m.distracted[0]
+    # the view the driver acts on is 1.4 s old and, from 1.4 s into the glance, the remembered
+    # leader: the gap shrinks with the closing speed it had when last seen
+    g = r["gap"][:, 0]
+    assert np.all(np.isfinite(g)) and np.all(np.diff(g[15:]) < 0)
+    assert r["state"][-1, 0] == FOLLOWING
+
+
+def test_strong_looming_in_the_periphery_catches_the_eyes(helpers):
+    m = helpers.model(cls=(1,), params=DriverParams(perception_noise=False,
+                                                    distracted_fraction=0.0))
+    drive(m, 100, speed=12.0, gap=30.0, vl=12.0)
+    m.distract(np.array([0]), 100 * DT, 5.0)
+    # the leader brakes: closing 8 m/s at 30 m is an inverse TTC of 0.27 /s > 0.25
+    r = drive(m, 30, speed=12.0, gap=lambda k: 30.0 - 0.8 * (k - 100), vl=4.0, k0=100)
+    assert m._attention.captured[0] and m._attention.distracted[0]  # episode cut short
+    ped = r["pedal"][:, 0]
+    assert not np.all(ped == ped[0])  # the foot moves again (braking 1.4 s later)
+    assert ped[-1] < 0
+    # the same scene with the old glance model: free road while distracted, no capture
+    m2 = helpers.model(cls=(1,), params=DriverParams(
+        perception_noise=False, distracted_fraction=0.0, glance_model="free_flow"))
+    drive(m2, 100, speed=12.0, gap=30.0, vl=12.0)
+    m2.distract(np.array([0]), 100 * DT, 5.0)
+    r2 = drive(m2, 30, speed=12.0, gap=lambda k: 30.0 - 0.8 * (k - 100), vl=4.0, k0=100)
+    assert not m2._attention.captured[0]
+    assert r2["state"][-1, 0] == FREE_FLOW
+
+
+def test_equal_gain_scales_the_throttle_by_its_acceleration_per_unit(helpers):
+    """On the throttle the pedal rate is multiplied by b_max / G(v): a car whose throttle gives
+    half the acceleration per unit moves its pedal twice as fast (same jerk)."""
+    pop = helpers.population([1])
+    par = DriverParams(perception_noise=False, distracted_fraction=0.0)
+    peds = []
+    for gain in (4.0, 2.0):
+        m = DriverModel(pop, par, DT, np.random.default_rng(0), 3.0, 8.0,
+                        throttle_gain=(np.array([0.0, 100.0]), np.array([gain, gain])))
+        r = drive(m, 3, speed=10.0, gap=np.inf, vl=10.0)  # free road: throttle up
+        peds.append(r["pedal"][:, 0])
+    assert np.all(peds[0] > 0)
+    np.testing.assert_allclose(peds[1][0], 2.0 * peds[0][0])
