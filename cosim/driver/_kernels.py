@@ -248,7 +248,7 @@ def driver_step(t, speed, accel, gap, leader_speed, present, f, i8, b, idx, par,
             # peripheral looming catches the eyes back to the road for the rest of the episode
             b_captured[i] = True
             dis = False
-        if glance_hold and dis:
+        if glance_hold and dis:  # noqa: SIM108 (the comments need the two branches)
             seen = False  # eyes off the road: the view is the remembered leader
         else:
             seen = present[i] and g <= (rng_dis if dis else rng_att)
@@ -344,7 +344,7 @@ def driver_step(t, speed, accel, gap, leader_speed, present, f, i8, b, idx, par,
         a_f = acc * inv_w
         a_filt[i] = a_f
         da = a_ref - a_f
-        if pedal_eq:
+        if pedal_eq:  # noqa: SIM108
             e = da * inv_b
         else:
             e = da * (inv_a if da >= 0.0 else inv_b)

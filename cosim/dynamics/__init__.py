@@ -22,11 +22,11 @@ from cosim.dynamics.longitudinal import (
     kernel_args,
     max_acceleration,
     max_deceleration,
-    throttle_gain,
     reset,
     simulate,
     step,
     step_reference,
+    throttle_gain,
 )
 from cosim.dynamics.params import GRAVITY, VehicleParams
 
