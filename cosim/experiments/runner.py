@@ -41,6 +41,7 @@ Choices made here:
 
 from __future__ import annotations
 
+import contextlib
 import json
 import logging
 import os
@@ -323,6 +324,7 @@ def _run_dask(todo: list[RunSpec], scheduler: str, workers: int | None,
 
     from dask.distributed import Client, LocalCluster, wait
 
+    from cosim.plugins import loaded as loaded_plugins
     from cosim.plugins import register_on
 
     cluster = None
@@ -343,7 +345,11 @@ def _run_dask(todo: list[RunSpec], scheduler: str, workers: int | None,
     try:
         if cluster is not None:  # Ctrl-C reaches the local workers too: they stop their run
             client.run(stop.install_worker_handlers)
-        register_on(client)  # --plugin modules travel to every worker (cosim.plugins)
+        try:
+            register_on(client)  # --plugin modules travel to every worker (cosim.plugins)
+        except Exception as err:  # noqa: BLE001 - e.g. a plugin module a worker lacks
+            raise ConfigError("--plugin", ", ".join(w for _, w in loaded_plugins()),
+                              f"cannot be loaded on the Dask workers ({err!r})") from None
         futures = {}
         for i, s in enumerate(todo):
             fut = client.submit(_run_remote, s, token, key=f"cosim-run-{i}-{s.key}-{token}",
@@ -354,13 +360,12 @@ def _run_dask(todo: list[RunSpec], scheduler: str, workers: int | None,
         while pending:
             if stop.requested() and stopped_at is None:  # a signal in this process
                 stopped_at = time.monotonic()
-                client.run(stop.stop_token, token, stop.requested())
+                with contextlib.suppress(Exception):  # else the runs end on their own
+                    client.run(stop.stop_token, token, stop.requested(), on_error="ignore")
             if stopped_at is not None and time.monotonic() - stopped_at > STOP_GRACE_S:
                 break
-            try:  # wake up twice a second to see a stop request
+            with contextlib.suppress(TimeoutError):  # wake up twice a second: a stop request?
                 wait(list(pending), timeout=0.5, return_when="FIRST_COMPLETED")
-            except TimeoutError:
-                pass
             done = [f for f in futures if f in pending and f.done()]  # in submission order
             pending.difference_update(done)
             for fut in done:
