@@ -272,7 +272,7 @@ def test_sigterm_at_random_points(tmp_path, seed):
     _no_leftovers(out, tmp_path)
 
 
-@pytest.mark.parametrize("seed", [0, 4, 5])
+@pytest.mark.parametrize("seed", [4, 5, 6])
 def test_sigkill_at_random_points(tmp_path, seed, capsys):
     out = tmp_path / "out"
     p = _signal_at_a_random_point(tmp_path, out, seed, signal.SIGKILL)
