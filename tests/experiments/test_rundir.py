@@ -178,3 +178,17 @@ def test_handling_signals_first_requests_second_raises():
     finally:
         stop.reset()
     assert signal.getsignal(signal.SIGTERM) == signal.SIG_DFL
+
+
+def test_cosim_status_lists_the_runs_of_a_study(tmp_path, capsys):
+    from cosim.cli import main
+
+    runs = tmp_path / "study" / "runs"
+    _fake_run(runs / "none-seed1")
+    _fake_run(runs / "camp-seed1", False, "interrupted")
+    (runs / ".camp-seed2.cosim-4242-abcd").mkdir()  # killed before its first move into place
+    assert main(["status", str(tmp_path / "study")]) == 0
+    out = capsys.readouterr().out.splitlines()
+    assert [ln.split(": ")[1].split()[0] for ln in out] == ["interrupted", "abandoned",
+                                                           "complete"]  # sorted by name
+    assert out[1].startswith(str(runs / "camp-seed2"))
