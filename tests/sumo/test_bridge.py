@@ -199,4 +199,5 @@ def test_free_gaps_equals_the_per_lane_reference_during_crashes():
 
     b.free_gaps = checked
     res = eng.run()
-    assert len(seen) > 20 and res.summary["reinserted"] > 0
+    # (insertions SUMO refuses are rare since issue 14: about one look per re-insertion)
+    assert res.summary["reinserted"] >= 10 and len(seen) >= res.summary["reinserted"]
