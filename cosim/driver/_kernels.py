@@ -47,7 +47,8 @@ N_B = 8
 X_D_POS, X_F_POS, X_D_LEN, X_F_LEN, X_RES = 0, 1, 2, 3, 4
 X_MEMORY, X_ANTICIPATION, X_OWN_DELAYED, X_HOLD, X_COMFORTABLE = 5, 6, 7, 8, 9
 X_GLANCE_HOLD, X_PEDAL_EQ, X_GRADED, X_NOISE, X_G_START, X_G_LEN = 10, 11, 12, 13, 14, 15
-N_IDX = 16
+X_RESP_K = 16  # steps of the graded response's view delay
+N_IDX = 17
 # float64 entries of par
 (P_DT, P_INV_A, P_INV_B, P_B_MAX, P_DELTA, P_T, P_SWITCH, P_ALERT_T, P_MIN_EM, P_STOP,
  P_HOLD_GAP, P_RANGE, P_RANGE_DIS, P_RATE_MAX, P_KP, P_KD, P_INV_W, P_INV_H,
@@ -187,6 +188,7 @@ def driver_step(t, speed, accel, gap, leader_speed, present, f, i8, b, idx, par,
     noise = idx[X_NOISE] != 0
     g_start = idx[X_G_START]
     g_len = idx[X_G_LEN]
+    resp_k = idx[X_RESP_K]
     d_pos = idx[X_D_POS]
     f_pos = idx[X_F_POS]
     n_d = idx[X_D_LEN]
@@ -396,8 +398,11 @@ def driver_step(t, speed, accel, gap, leader_speed, present, f, i8, b, idx, par,
                     b_pending[i] = False
                     alert_time[i] = np.nan
                     switch_end[i] = -inf
-        if graded:  # the graded response acts on the live view (braking is a tracking task)
+        if graded and (resp_k == 0 or n_d == 0):  # the graded response's view: live, or
             x_gap, x_vl, x_v, x_att = s_gap, s_vl, v, s_att
+        elif graded and resp_k < n_d:  # resp_k steps old, from the delay ring (own speed now)
+            r = F_RING + 4 * ((d_pos - resp_k) % n_d)
+            x_gap, x_vl, x_v, x_att = f[r, i], f[r + 1, i], v, f[r + 3, i]
         else:
             x_gap, x_vl, x_v, x_att = d_gap, d_vl, d_v, d_att
         x_finite = math.isfinite(x_gap)

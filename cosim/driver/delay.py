@@ -52,6 +52,13 @@ class DelayLine(_History):
         self._i = (self._i + 1) % self.length
         return out
 
+    def ago(self, k: int) -> np.ndarray:
+        """After :meth:`step`: the sample pushed ``k`` calls before the last one (0 = the last
+        one), for 0 <= k < steps (a view, do not modify)."""
+        if not 0 <= k < self.length:
+            raise ValueError(f"k = {k} is invalid: must be in 0 .. {self.length - 1}")
+        return self._buf[(self._i - 1 - k) % self.length]
+
 
 class MovingAverage(_History):
     """Mean of the last ``window`` samples (including the current one) of an (n,) signal."""

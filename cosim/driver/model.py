@@ -137,6 +137,7 @@ class _DriverBase:
         self.switch_time = _steps(params.pedal_switch_time, dt, "pedal_switch_time") * self.dt
         self.filter_steps = max(1, _steps(params.accel_filter_window, dt, "accel_filter_window"))
         self.alert_reaction_time = float(params.alert_reaction_time)
+        self.response_steps = _steps(params.response_delay, dt, "response_delay")
         # the throttle's acceleration per unit of pedal over speed (equal-gain pedal loop);
         # without the vehicle's table: a_max at every speed
         if throttle_gain is None:
@@ -285,6 +286,7 @@ class DriverModel(_DriverBase):
         idx[K.X_NOISE] = self.noise
         idx[K.X_G_START] = 3 * res
         idx[K.X_G_LEN] = gv.size
+        idx[K.X_RESP_K] = self.response_steps
         self._idx = idx
         par = np.zeros(K.N_PAR)
         par[K.P_DT] = self.dt

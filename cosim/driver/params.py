@@ -177,6 +177,12 @@ class DriverParams:
     the accelerator, not the deceleration chosen: Lee, McGehee, Brown & Reyes 2002, Human
     Factors 44:314; braking scales with the threat: Markkula et al. 2016, AAP 95:209);
     ``"full"``: the reference study's literal hard braking (pedal -1 at once)"""
+    response_delay: float = 0.3
+    """s, graded response: the brake follows the view perceived this long ago (a closed-loop
+    tracking latency, not the 1.4 s surprise reaction, which the 1.3 s alert reaction already
+    contains: the effective time delay of the crossover model of human compensatory control,
+    0.2-0.4 s, McRuer & Jex 1967, IEEE Trans. HFE-8:231). 0 = the live view; values of
+    reaction_time or more use the delayed view. Rounded to whole steps"""
     brake_jerk: float = 10.0
     """m/s^3, graded response: the brake builds up at most this fast (ours: the critical-jerk
     level of naturalistic emergency braking, about 10 m/s^3, Bagdadi & Varhelyi 2011, AAP
@@ -231,6 +237,7 @@ class DriverParams:
         check(self.alert_response in ("graded", "full"), "alert_response", self.alert_response,
               "must be 'graded' or 'full'")
         check_range("brake_jerk", self.brake_jerk, 0.0, 1000.0, lo_open=True)
+        check_range("response_delay", self.response_delay, 0.0, 10.0)
         check_range("pedal_rate_max", self.pedal_rate_max, 0.0, 100.0, lo_open=True)
         check_range("kp", self.kp, 0.0, 100.0)
         check_range("kd", self.kd, 0.0, 10.0)

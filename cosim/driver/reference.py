@@ -333,8 +333,15 @@ class ReferenceDriverModel(_DriverBase):
         em = self._emergency
         if self._n_emergency:
             delayed = (d_gap, d_vl, d_v, d_att)
-            if p.alert_response == "graded":  # on the live view (braking is a tracking task)
+            k = self.response_steps
+            if p.alert_response == "graded" and (k == 0 or self.delay_steps == 0):
                 live = (scene[0].copy(), scene[1].copy(), speed, scene[3].copy())
+            elif p.alert_response == "graded" and k < self.delay_steps:
+                old = self._delay.ago(k)  # the view perceived k steps ago, own speed now
+                live = (old[0].copy(), old[1].copy(), speed, old[3].copy())
+            else:
+                live = delayed
+            if p.alert_response == "graded":  # a tracking task on a shorter delay
                 self._emergency_exit(t, speed, delayed, live)
                 ped[em] = self._graded_brake(*live)[em]
             else:

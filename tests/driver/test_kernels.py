@@ -165,6 +165,7 @@ def test_random_runs_identical(seed, n, reaction, switch, window, alert_rt, min_
         fuzzy_resolution=resolution, distraction_min_duration=0.5,
         distracted_memory=bool(rng.random() < 0.5), anticipation=bool(rng.random() < 0.7),
         delay_own_speed=bool(rng.random() < 0.3),
+        response_delay=float(rng.choice([0.0, 0.3, 1.0])),
     )
     ref, fast = pair(random_population(n, rng), params, seed=seed % 1000)
     run_pair(ref, fast, rng, 120, n)
