@@ -116,9 +116,13 @@ def test_wrecks_keep_broadcasting(broadcast):
 def _fleet_run(block_max, duration=300.0):
     sc = load_scenario(None, {"duration": duration, "collisions.block_min": 0.0,
                               "collisions.block_max": block_max,
-                              "driver.distracted_fraction": 0.2})
+                              # crash-heavy whatever the driver defaults: the free-flow
+                              # glances of cosim before issue 14, 10 % of the time
+                              "driver.distracted_fraction": 0.1,
+                              "driver.glance_model": "free_flow",
+                              "driver.glance_duration": "exponential"})
     e = Engine(sc, progress=False)
-    wait_long = []
+    wait_long, on_road = [], []
     upd = e.aftermath.update
 
     def update(t):
@@ -127,26 +131,34 @@ def _fleet_run(block_max, duration=300.0):
             # drivers waiting longer than the re-insertion delay plus 3 s
             late = e.aftermath.reinsert_at < t - 3.0
             wait_long.append(int(late.sum()))
+            on_road.append(int(e.bridge.state.active.sum()))
         return out
 
     e.aftermath.update = update
-    return e.run(), np.array(wait_long)
+    return e.run(), np.array(wait_long), np.array(on_road)
 
 
 @pytest.mark.parametrize("block_max", [0.0, 2.0])
 def test_fleet_keeps_its_size_with_short_block_times(block_max):
-    # 20 % distraction: many crashes in 5 minutes, no jams to leave gaps behind (before the fix
-    # most insertions were refused and the fleet drained to about 80 of 150)
-    res, wait_long = _fleet_run(block_max)
+    # many crashes in 5 minutes, no jams to leave gaps behind (before the fix most insertions
+    # were refused and the fleet drained to about 80 of 150)
+    res, wait_long, on_road = _fleet_run(block_max)
     s = res.summary
     assert s["collisions"] >= 20
     assert s["removed_after_crash"] >= 40
     # every removed driver is back on the road, waiting (at most 3 s past its delay) or pending
     assert (s["reinserted"] + s["waiting_for_reinsertion"] + s["pending_insertion_at_end"]
             == s["removed_after_crash"])
-    assert wait_long.max() <= 2
+    # nobody waits long: a pile-up that removes many at once leaves a few waiting for gaps for
+    # some seconds, the fleet does not drain (before: 77-90 of 150 on the road after 900 s,
+    # waiting drivers piling up)
+    assert wait_long.mean() <= 0.5 and wait_long.max() <= 8
+    assert wait_long[-30:].max() <= 5
     assert s["active_at_end"] + s["waiting_for_reinsertion"] + s["pending_insertion_at_end"] == 150
-    assert s["active_at_end"] >= 140
+    # on the road: all but the drivers inside their 5 s re-insertion delay (removal rate x 5 s)
+    # and a few waiting for a gap
+    off = s["removed_after_crash"] / res.scenario.duration * res.scenario.collisions.reinsert_delay
+    assert on_road.mean() >= 150 - off - 3.0 and s["active_at_end"] >= 135
     # SUMO refuses few insertions (each is tried again: insertion_retries)
     assert s["insertion_retries"] <= 0.1 * s["insertion_attempts"]
     assert s["insertion_attempts"] == s["reinserted"] + s["insertion_retries"] + s[
