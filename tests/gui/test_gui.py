@@ -66,10 +66,13 @@ def read_png(path) -> np.ndarray:
 
 
 def scenario():
-    # Knipling warns (112 warnings) and still lets crashes happen (13 in these 60 s): the
-    # equality test below then covers collisions, their aftermath and warnings alike
+    # Knipling warns and still lets crashes happen: the equality test below then covers
+    # collisions, their aftermath and warnings alike. The old free-flow glance (December 2026)
+    # keeps crashes frequent enough for 60 s; with the default glances there are none so early
     return load_scenario(overrides={"mode": "dil", "duration": T + 0.3,
-                                    "fcw.algorithm": "knipling", "output.progress": False})
+                                    "fcw.algorithm": "knipling", "output.progress": False,
+                                    "driver.glance_model": "free_flow",
+                                    "driver.glance_duration": "exponential"})
 
 
 @pytest.fixture(scope="module")
