@@ -98,6 +98,7 @@ STATE_NAMES = ("free_flow", "following", "emergency")
 _EPS = K.EPS  # s, tolerance of time comparisons
 _F8 = np.dtype(np.float64)
 _B1 = np.dtype(np.bool_)
+NOISE_BLOCK = 128  # steps of estimation-error normals drawn at once
 
 
 def _steps(value: float, dt: float, name: str) -> int:
@@ -155,8 +156,21 @@ class _DriverBase:
         if self.noise and noise_rng is None:
             raise ValueError("perception_noise needs a random generator (noise_rng)")
         self.noise_rng = noise_rng
+        # the normals of the error processes are drawn NOISE_BLOCK steps at a time (the same
+        # stream as one (2, n) draw a step: ~3 us a step less)
+        self._nz_block = np.empty((NOISE_BLOCK, 2, population.n)) if self.noise else None
+        self._nz_j = NOISE_BLOCK
         self.nz_a = float(np.exp(-self.dt / params.noise_correlation_time))
         self.nz_b = float(np.sqrt(1.0 - self.nz_a * self.nz_a))
+
+    def _normals(self) -> np.ndarray:
+        """(2, n) standard normals of this step (a view into the block)."""
+        if self._nz_j == NOISE_BLOCK:
+            self.noise_rng.standard_normal(out=self._nz_block)
+            self._nz_j = 0
+        z = self._nz_block[self._nz_j]
+        self._nz_j += 1
+        return z
 
     @property
     def distracted(self) -> np.ndarray:
@@ -331,7 +345,7 @@ class DriverModel(_DriverBase):
         if not t < att.next_end:
             att.update(t)
         if self.noise:
-            self.noise_rng.standard_normal(out=self._noise_rows)
+            np.copyto(self._noise_rows, self._normals())
 
     def kernel_args(self) -> tuple:
         """The state matrices and constants :func:`cosim.driver._kernels.driver_step` takes

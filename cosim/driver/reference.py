@@ -221,7 +221,7 @@ class ReferenceDriverModel(_DriverBase):
         if self.noise:
             # HDM estimation errors (Treiber, Kesting & Helbing 2006): gap s exp(Vs w_s),
             # leader speed v_l + s sigma_r w_l, w unit-variance Ornstein-Uhlenbeck processes
-            z = self.noise_rng.standard_normal((2, self.n))
+            z = self._normals()
             self._w = self.nz_a * self._w + self.nz_b * z
             x = p.gap_error * self._w[0]
             g_true = gap
