@@ -32,7 +32,7 @@ from pathlib import Path
 import pandas as pd
 import pytest
 
-from cosim.rundir import inspect_run, lock_path, private_dirs
+from cosim.rundir import holder, inspect_run, lock_path, private_dirs
 
 pytestmark = pytest.mark.sumo
 
@@ -484,18 +484,23 @@ def test_real_cluster_worker_killed_mid_run_is_retried_once(tmp_path, dask_clust
               "--scheduler", addr, "--quiet", "--out", str(out))
     runs = out / "runs"
     _wait_for(lambda: _in_flight(runs), timeout=120, what="a run in flight")
-    time.sleep(0.5)  # SUMO started
-    busy = {w: ts for w, ts in client.processing().items() if ts}
-    assert busy, "no task is processing"
-    victim = sorted(busy)[0]
-    pids = client.run(os.getpid, workers=[victim])
-    os.kill(pids[victim], signal.SIGKILL)  # the worker process, not its nanny
+    time.sleep(0.3)  # SUMO started
+    # the process that writes a run holds its lock (its pid is in it): that worker dies
+    writers = [(lk.name[1:-len(".lock")], holder(lk)) for lk in runs.glob(".*.lock")]
+    writers = [(k, h["pid"]) for k, h in writers if h]
+    if writers:
+        key, pid = writers[0]
+    else:  # before issue 17 there were no locks: a worker with a task
+        busy = sorted(w for w, ts in client.processing().items() if ts)
+        key, pid = None, client.run(os.getpid, workers=busy[:1])[busy[0]]
+    os.kill(pid, signal.SIGKILL)  # the worker process, not its nanny
     stdout, err = p.communicate(timeout=300)
     assert p.returncode == 0, err
     table = pd.read_csv(out / "sweep.csv")
     assert len(table) == 4 and table["key"].is_unique  # nothing reported twice
     assert (table["status"] == "done").all(), table[["key", "status", "error"]]
-    assert "abandoned" in set(table["previous"])  # the killed attempt was redone on top of it
+    # the killed attempt was redone (on the other worker or the restarted one) over what it left
+    assert table.set_index("key").loc[key, "previous"] == "abandoned"
     for d in runs.iterdir():
         assert not d.name.startswith("."), f"left behind: {d.name}"
         assert inspect_run(d).status == "complete"
