@@ -118,19 +118,22 @@ def _readable(out: Path) -> dict:
 # ---------------------------------------------------------------------- row 1: two writers
 def test_second_writer_is_refused_and_the_first_run_is_whole(tmp_path):
     out = tmp_path / "out"
-    a = start(tmp_path, "run", *LONG, "--seed", "7", "--out", str(out))
+    a = start(tmp_path, "run", "--mode", "cfm", "--duration", "7200", "--vehicles", "40",
+              "--quiet", "--seed", "7", "--out", str(out))
     _wait_for(lambda: lock_path(out).exists() or a.poll() is not None, what="A's lock")
     b = cosim(tmp_path, "run", *QUICK, "--seed", "8", "--out", str(out))
     assert b.returncode == 2
     line = _one_line(b.stderr)
     assert "--out" in line and "being written by another cosim process" in line
     assert f"pid {a.pid}" in line
+    assert a.poll() is None  # A was running all along
+    a.send_signal(signal.SIGTERM)  # A need not run its two hours: it ends interrupted
     _, err = a.communicate(timeout=120)
-    assert a.returncode == 0, err
+    assert a.returncode == 3, err
     meta = _readable(out)
-    assert meta["complete"] is True and meta["seed"] == 7
-    assert "seed = 7" in (out / "scenario.toml").read_text()  # A's scenario beside A's results
-    assert "duration = 900.0" in (out / "scenario.toml").read_text()
+    assert meta["status"] == "interrupted" and meta["seed"] == 7
+    toml = (out / "scenario.toml").read_text()
+    assert "seed = 7" in toml and "duration = 7200.0" in toml  # A's scenario beside A's results
     _no_leftovers(out, tmp_path)
 
 
@@ -318,7 +321,7 @@ def _study_states(out: Path) -> dict[str, str]:
 
 def test_ctrl_c_on_study_interrupts_runs_and_rerun_finishes(tmp_path):
     out = tmp_path / "study"
-    args = ["study", "--mode", "cfm", "--duration", "400", "--vehicles", "40", "--seeds", "1",
+    args = ["study", "--mode", "cfm", "--duration", "900", "--vehicles", "40", "--seeds", "1",
             "--algorithms", "none,camp", "--no-kinematics", "--scheduler", "local",
             "--workers", "2", "--quiet", "--out", str(out)]
     p = start(tmp_path, *args, group=True)
