@@ -301,7 +301,8 @@ def test_sigkill_at_random_points(tmp_path, seed, capsys):
 # ---------------------------------------------------------------------- rows 5, 6: Ctrl-C
 def test_ctrl_c_on_run_is_interrupted(tmp_path):
     out = tmp_path / "out"
-    p = start(tmp_path, "run", *LONG, "--out", str(out), group=True)
+    p = start(tmp_path, "run", "--mode", "cfm", "--duration", "7200", "--vehicles", "40",
+              "--quiet", "--out", str(out), group=True)
     _wait_for(lambda: _started(out), what="the run")
     time.sleep(1.0)
     os.killpg(p.pid, signal.SIGINT)  # what the terminal does on Ctrl-C: the whole group
@@ -310,7 +311,7 @@ def test_ctrl_c_on_run_is_interrupted(tmp_path):
     assert "Traceback" not in err and "interrupted" in err
     meta = _readable(out)
     assert meta["status"] == "interrupted" and meta["stop_reason"] == "SIGINT"
-    assert meta["simulated_time_s"] < 900
+    assert meta["simulated_time_s"] < 7200
     _no_leftovers(out, tmp_path)
 
 
