@@ -209,13 +209,17 @@ def load_plugin(name: str) -> None:
 def main(argv: list[str] | None = None) -> int:
     from cosim import stop
 
-    with stop.handling_signals():  # SIGINT/SIGTERM: the run stops at its next step, exit 3
+    # SIGINT/SIGTERM: the run stops at its next step, exit 3; the console script (argv None)
+    # then ignores them while the interpreter shuts down (its exit code stays the work's)
+    with stop.handling_signals(restore=argv is not None):
         parser = build_parser()
         args = parser.parse_args(argv)
         try:
             for plugin in args.plugin:
                 load_plugin(plugin)
-            return int(args.func(args) or 0)
+            code = int(args.func(args) or 0)
+            sys.stdout.flush()  # while a signal still means "stop", not "die"
+            return code
         except ConfigError as err:
             print(f"cosim: error: {err}", file=sys.stderr)
             return EXIT_BAD_INPUT

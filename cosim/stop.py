@@ -75,10 +75,13 @@ def signal_name(signum: int) -> str:
 
 
 @contextlib.contextmanager
-def handling_signals() -> Iterator[None]:
+def handling_signals(restore: bool = True) -> Iterator[None]:
     """SIGINT/SIGTERM -> :func:`request` (first), :class:`KeyboardInterrupt` (second).
 
-    Only in the main thread (elsewhere a no-op); the previous handlers come back on exit.
+    Only in the main thread (elsewhere a no-op). On exit the previous handlers come back
+    (``restore``), or, for the ``cosim`` command about to exit, SIGINT/SIGTERM are ignored
+    (``SIG_IGN``, which Python's finalization keeps: a late signal while the interpreter shuts
+    down, flushes stdout, unloads libsumo, does not turn a finished run into a killed process).
     """
     if threading.current_thread() is not threading.main_thread():
         yield
@@ -94,7 +97,7 @@ def handling_signals() -> Iterator[None]:
         yield
     finally:
         for s, h in old.items():
-            signal.signal(s, h)
+            signal.signal(s, h if restore else signal.SIG_IGN)
 
 
 # ---------------------------------------------------------------------- Dask workers
