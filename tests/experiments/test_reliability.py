@@ -262,6 +262,8 @@ def test_sigterm_at_random_points(tmp_path, seed):
     state = inspect_run(out)
     if p.returncode == 0:
         assert state.status == "complete"
+    elif p.returncode == -signal.SIGTERM:  # before Python ran cosim's first line: nothing
+        assert seed == 0 and state.status == "missing" and not out.exists()
     else:
         assert p.returncode == 3, (seed, err)
         assert "Traceback" not in err
