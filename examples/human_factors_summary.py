@@ -40,7 +40,8 @@ def vehicle_hours(study: Path) -> float:
 
 
 def table(study: Path, response: str, skip_none: bool, vh: float) -> list[dict]:
-    d = pd.read_csv(study / "per_run.csv")
+    path = study / "tables" / "per_run.csv"  # a study directory, or a copy of its tables
+    d = pd.read_csv(path if path.is_file() else study / "per_run.csv")
     d = d[d["class"] == "total"]
     rows = []
     for algo, g in d.groupby("algorithm", sort=False):
@@ -84,8 +85,10 @@ def main() -> None:
              "each crash (collision attribution, README).\n", markdown(df)]
     if a.sweep is not None:
         s = pd.read_csv(a.sweep / "sweep.csv")
-        keep = [c for c in ("config", "fcw.algorithm", "status", "collisions", "warnings",
-                            "warnings_positive") if c in s.columns]
+        keep = [c for c in ("config", "fcw.algorithm", "status", "collisions",
+                            "collisions_aggressive", "collisions_normal",
+                            "collisions_conservative", "warnings", "warnings_positive")
+                if c in s.columns]
         parts += ["\n## One-at-a-time sensitivity (30 simulated minutes, seed 1)\n",
                   markdown(s[keep])]
     a.out.parent.mkdir(parents=True, exist_ok=True)
