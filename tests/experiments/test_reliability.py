@@ -269,6 +269,8 @@ def test_sigterm_at_random_points(tmp_path, seed):
         assert "Traceback" not in err
         if "before the run started" in err:
             assert state.status == "missing"
+        elif state.status == "complete":  # the signal came after the run was in place
+            assert _readable(out)["complete"] is True
         else:
             assert state.status == "interrupted", (seed, err)
             meta = _readable(out)
@@ -289,6 +291,9 @@ def test_sigkill_at_random_points(tmp_path, seed, capsys):
     assert main(["status", str(out)]) == 0  # cosim status, in this process (no SUMO)
     assert f"{out}: {state.status}" in capsys.readouterr().out
     if p.returncode == 0:
+        return
+    if state.status == "complete":  # killed after the run was moved into place: it is whole
+        assert _readable(out)["complete"] is True
         return
     assert not (out / "metadata.json").exists()  # nothing half written in place
     # the next run into the same directory takes over and says what it removed
