@@ -33,7 +33,6 @@ from __future__ import annotations
 
 import json
 import math
-import os
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -64,12 +63,10 @@ NGSIM_PAIRS = "i80_cf_pairs_teryzh_reconstructed.csv.gz"
 
 
 def default_ngsim_file() -> Path | None:
-    """The shipped NGSIM pair file: ``$COSIM_NGSIM_DIR`` or ``../shared/data/ngsim`` by the repo."""
-    from cosim.scenario import REPO_ROOT
+    """The shipped NGSIM pair file (:func:`cosim.ngsim.data.data_dir`), None when absent."""
+    from cosim.ngsim.data import data_dir
 
-    env = os.environ.get("COSIM_NGSIM_DIR")
-    d = Path(env) if env else REPO_ROOT.parent / "shared" / "data" / "ngsim"
-    p = d / NGSIM_PAIRS
+    p = data_dir() / NGSIM_PAIRS
     return p if p.is_file() else None
 
 

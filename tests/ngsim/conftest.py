@@ -2,24 +2,17 @@
 
 from __future__ import annotations
 
-import os
 from pathlib import Path
 
 import pytest
 
 from cosim.ngsim import analyze
+from cosim.ngsim.data import data_dir
 
 COIFMAN = "i80_0400-0415_coifman_li_2017_reextracted.csv.gz"
 PAIRS = "i80_cf_pairs_teryzh_reconstructed.csv.gz"
 EMD = "i80_0400-0415_emd_cf_pairs_durraniu_metric.csv.gz"
 FILES = (COIFMAN, PAIRS, EMD)
-
-
-def data_dir() -> Path:
-    """The shipped NGSIM data: $COSIM_NGSIM_DIR, else ../shared/data/ngsim beside the repo root."""
-    env = os.environ.get("COSIM_NGSIM_DIR")
-    d = Path(env) if env else Path(__file__).resolve().parents[2] / ".." / "shared" / "data" / "ngsim"
-    return d.resolve()
 
 
 @pytest.fixture(scope="session")

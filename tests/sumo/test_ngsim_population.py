@@ -1,19 +1,17 @@
 """A scenario using the NGSIM-derived population runs in both modes (issue 7)."""
 
-import os
-from pathlib import Path
 
 import numpy as np
 import pytest
 
 from cosim.engine import run
 from cosim.ngsim import analyze
+from cosim.ngsim.data import data_dir
 from cosim.scenario import load_scenario
 
 pytestmark = pytest.mark.sumo
 
-DATA = Path(os.environ.get("COSIM_NGSIM_DIR") or
-            Path(__file__).resolve().parents[2] / ".." / "shared" / "data" / "ngsim")
+DATA = data_dir()
 
 
 @pytest.fixture(scope="module")
