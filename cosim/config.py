@@ -33,6 +33,11 @@ def check(condition: bool, field: str, value: Any, allowed: str) -> None:
         raise ConfigError(field, value, allowed)
 
 
+def check_choice(field: str, value: Any, allowed: tuple) -> None:
+    """Raise :class:`ConfigError` unless ``value`` is one of ``allowed``."""
+    check(value in allowed, field, value, "must be one of " + ", ".join(repr(a) for a in allowed))
+
+
 def check_range(
     field: str,
     value: float,

@@ -128,16 +128,22 @@ def _interp(z, xp, fp, slopes, start, res, inv_h):
 
 
 @numba.njit(cache=True, inline="always")
+def _stop_need(gap, vl, v, s0, T):
+    """m/s^2: the deceleration that stops the closing before s0 with one more reaction time T
+    of room used up, closing^2 / (2 (gap - s0 - closing T)); inf when no room is left."""
+    closing = _max(v - vl, 0.0)
+    room = gap - s0 - closing * T
+    return closing * closing / (2.0 * room) if room > 0.0 else np.inf
+
+
+@numba.njit(cache=True, inline="always")
 def _view_safe(gap, vl, v, att, s0, T, beta, comfortable):
     """The emergency exit rule on one view: attentive and no leader, or a leader not closing
     beyond s0, or (``comfortable``) stopping behind it needs at most beta."""
     attentive = att > 0.5
     safe = attentive and (math.isinf(gap) or (v <= vl and gap > s0))
     if comfortable and not safe and attentive and math.isfinite(gap):
-        closing = _max(v - vl, 0.0)
-        room = gap - s0 - closing * T
-        need = closing * closing / (2.0 * room) if room > 0.0 else np.inf
-        safe = need <= beta
+        safe = _stop_need(gap, vl, v, s0, T) <= beta
     return safe
 
 
@@ -194,7 +200,7 @@ def driver_step(t, speed, accel, gap, leader_speed, present, f, i8, b, idx, par,
     n_d = idx[X_D_LEN]
     n_f = idx[X_F_LEN]
     res = idx[X_RES]
-    memory = idx[X_MEMORY] != 0 or idx[X_GLANCE_HOLD] != 0
+    memory = idx[X_MEMORY] != 0 or glance_hold
     anticipation = idx[X_ANTICIPATION] != 0
     own_delayed = idx[X_OWN_DELAYED] != 0
     hold = idx[X_HOLD] != 0
@@ -398,18 +404,19 @@ def driver_step(t, speed, accel, gap, leader_speed, present, f, i8, b, idx, par,
                     b_pending[i] = False
                     alert_time[i] = np.nan
                     switch_end[i] = -inf
-        if graded and (resp_k == 0 or n_d == 0):  # the graded response's view: live, or
-            x_gap, x_vl, x_v, x_att = s_gap, s_vl, v, s_att
-        elif graded and resp_k < n_d:  # resp_k steps old, from the delay ring (own speed now)
-            r = F_RING + 4 * ((d_pos - resp_k) % n_d)
-            x_gap, x_vl, x_v, x_att = f[r, i], f[r + 1, i], v, f[r + 3, i]
-        else:
-            x_gap, x_vl, x_v, x_att = d_gap, d_vl, d_v, d_att
-        x_finite = math.isfinite(x_gap)
         if em:
+            # the graded response's view: live, resp_k steps old from the delay ring (own
+            # speed now), or the delayed view itself
+            if graded and (resp_k == 0 or n_d == 0):
+                x_gap, x_vl, x_v, x_att = s_gap, s_vl, v, s_att
+            elif graded and resp_k < n_d:
+                r = F_RING + 4 * ((d_pos - resp_k) % n_d)
+                x_gap, x_vl, x_v, x_att = f[r, i], f[r + 1, i], v, f[r + 3, i]
+            else:
+                x_gap, x_vl, x_v, x_att = d_gap, d_vl, d_v, d_att
             if t - em_since[i] >= min_em - EPS:
-                # the delayed view must be safe; the graded response also waits for the live
-                # view (it brakes on it), so IDM never takes over on a stale, rosier view
+                # the delayed view must be safe; the graded response also waits for its own
+                # (shorter-delay) view, so IDM never takes over on a stale, rosier view
                 safe = _view_safe(d_gap, d_vl, d_v, d_att, s0, T, beta[i], comfortable)
                 if graded and safe:
                     safe = _view_safe(x_gap, x_vl, x_v, x_att, s0, T, beta[i], comfortable)
@@ -420,11 +427,8 @@ def driver_step(t, speed, accel, gap, leader_speed, present, f, i8, b, idx, par,
                 if graded:
                     # brake as hard as the perceived threat needs, building up at brake_jerk
                     if x_att > 0.5:
-                        need = 0.0
-                        if x_finite:
-                            closing = _max(x_v - x_vl, 0.0)
-                            room = x_gap - s0 - closing * T
-                            need = closing * closing / (2.0 * room) if room > 0.0 else inf
+                        need = _stop_need(x_gap, x_vl, x_v, s0, T) if math.isfinite(x_gap) \
+                            else 0.0
                     else:
                         need = beta[i]  # nothing seen yet: a comfortable brake
                     target = -_min(need * inv_b, 1.0)

@@ -9,7 +9,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 
-from cosim.config import check, check_range
+from cosim.config import check, check_choice, check_range
 
 CLASS_NAMES = ("aggressive", "normal", "conservative")
 """Driver classes in the order of the population's integer codes 0, 1, 2."""
@@ -218,10 +218,8 @@ class DriverParams:
                     lo_open=True)
         check_range("distraction_min_duration", self.distraction_min_duration, 0.0,
                     self.distraction_mean_duration)
-        check(self.glance_model in ("hold", "free_flow"), "glance_model", self.glance_model,
-              "must be 'hold' or 'free_flow'")
-        check(self.glance_duration in ("lognormal", "exponential"), "glance_duration",
-              self.glance_duration, "must be 'lognormal' or 'exponential'")
+        check_choice("glance_model", self.glance_model, ("hold", "free_flow"))
+        check_choice("glance_duration", self.glance_duration, ("lognormal", "exponential"))
         check_range("glance_median", self.glance_median, 0.0, 600.0, lo_open=True)
         check_range("glance_sigma", self.glance_sigma, 0.0, 5.0)
         check_range("peripheral_range", self.peripheral_range, 0.0, 10_000.0)
@@ -232,10 +230,8 @@ class DriverParams:
         check_range("inverse_ttc_error", self.inverse_ttc_error, 0.0, 10.0)
         check_range("noise_correlation_time", self.noise_correlation_time, 0.0, 1e6,
                     lo_open=True)
-        check(self.pedal_gain in ("equal", "legacy"), "pedal_gain", self.pedal_gain,
-              "must be 'equal' or 'legacy'")
-        check(self.alert_response in ("graded", "full"), "alert_response", self.alert_response,
-              "must be 'graded' or 'full'")
+        check_choice("pedal_gain", self.pedal_gain, ("equal", "legacy"))
+        check_choice("alert_response", self.alert_response, ("graded", "full"))
         check_range("brake_jerk", self.brake_jerk, 0.0, 1000.0, lo_open=True)
         check_range("response_delay", self.response_delay, 0.0, 10.0)
         check_range("pedal_rate_max", self.pedal_rate_max, 0.0, 100.0, lo_open=True)

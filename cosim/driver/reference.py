@@ -379,14 +379,17 @@ class ReferenceDriverModel(_DriverBase):
             self._n_pending = int(self.alert_pending.sum())
             self._n_emergency = int(self._emergency.sum())
 
-    def _graded_brake(self, d_gap, d_vl, d_v, d_att) -> np.ndarray:
-        """(n,) pedal of the graded alert response: the deceleration the perceived threat needs
-        (within b_max), approached at most at brake_jerk from the last pedal."""
+    def _stop_need(self, d_gap, d_vl, d_v) -> np.ndarray:
+        """(n,) m/s^2: closing^2 / (2 (gap - s0 - closing T)), inf where no room is left."""
         closing = np.maximum(d_v - d_vl, 0.0)
         with np.errstate(divide="ignore", invalid="ignore"):
             room = d_gap - self.s0 - closing * self.reaction_time
-            need = np.where(room > 0.0, closing * closing / (2.0 * room), np.inf)
-        need = np.where(np.isfinite(d_gap), need, 0.0)
+            return np.where(room > 0.0, closing * closing / (2.0 * room), np.inf)
+
+    def _graded_brake(self, d_gap, d_vl, d_v, d_att) -> np.ndarray:
+        """(n,) pedal of the graded alert response: the deceleration the perceived threat needs
+        (within b_max), approached at most at brake_jerk from the last pedal."""
+        need = np.where(np.isfinite(d_gap), self._stop_need(d_gap, d_vl, d_v), 0.0)
         need = np.where(d_att > 0.5, need, self.beta)
         target = -np.minimum(need * (1.0 / self.b_max), 1.0)
         prev = np.minimum(self.pedal, 0.0)
@@ -400,9 +403,7 @@ class ReferenceDriverModel(_DriverBase):
         if self.params.emergency_exit_comfortable:
             # the threat is handled once stopping behind the perceived leader takes no more than
             # the comfortable deceleration: IDM brakes the rest of the way
-            with np.errstate(divide="ignore", invalid="ignore"):
-                room = d_gap - self.s0 - np.maximum(d_v - d_vl, 0.0) * self.reaction_time
-                need = np.where(room > 0.0, np.maximum(d_v - d_vl, 0.0) ** 2 / (2.0 * room), np.inf)
+            need = self._stop_need(d_gap, d_vl, d_v)
             safe_view |= (d_att > 0.5) & np.isfinite(d_gap) & (need <= self.beta)
         return safe_view
 
