@@ -122,7 +122,7 @@ class _DriverBase:
     """What both implementations share: validation, the step counts, distract()."""
 
     def __init__(self, population, params: DriverParams, dt: float, a_max: float, b_max: float,
-                 throttle_gain=None, noise_rng=None):
+                 rng: np.random.Generator, throttle_gain=None, noise_rng=None):
         if not dt > 0:
             raise ValueError(f"dt = {dt!r} is invalid: must be > 0 s")
         if not (a_max > 0 and b_max > 0):
@@ -153,9 +153,11 @@ class _DriverBase:
         # unit-variance Ornstein-Uhlenbeck process with correlation time tau_e
         self.noise = bool(params.perception_noise) and (
             params.gap_error > 0 or params.inverse_ttc_error > 0)
-        if self.noise and noise_rng is None:
-            raise ValueError("perception_noise needs a random generator (noise_rng)")
-        self.noise_rng = noise_rng
+        # the perception errors' own stream (default: derived from rng, which draws nothing)
+        self.noise_rng = noise_rng if noise_rng is not None else rng.spawn(1)[0]
+        # the error processes start in their stationary law
+        self._w0 = (self.noise_rng.standard_normal((2, self.n)) if self.noise
+                    else np.zeros((2, self.n)))
         # the normals of the error processes are drawn NOISE_BLOCK steps at a time (the same
         # stream as one (2, n) draw a step: ~3 us a step less)
         self._nz_block = np.empty((NOISE_BLOCK, 2, population.n)) if self.noise else None
@@ -229,9 +231,7 @@ class DriverModel(_DriverBase):
         throttle_gain: tuple[np.ndarray, np.ndarray] | None = None,
         noise_rng: np.random.Generator | None = None,
     ):
-        if noise_rng is None:  # the perception errors' own stream, derived from rng
-            noise_rng = rng.spawn(1)[0]
-        super().__init__(population, params, dt, a_max, b_max, throttle_gain, noise_rng)
+        super().__init__(population, params, dt, a_max, b_max, rng, throttle_gain, noise_rng)
         n = self.n
         n_d, n_f = self.delay_steps, self.filter_steps
         f = np.zeros((K.F_RING + 4 * n_d + n_f, n))
@@ -258,8 +258,7 @@ class DriverModel(_DriverBase):
         self._attention = Distraction(n, params, rng, distracted=b[K.B_DISTRACTED],
                                       captured=b[K.B_CAPTURED])
         self._noise_rows = f[K.F_NZ_S:K.F_NZ_L + 1]
-        if self.noise:  # the error processes start in their stationary law
-            f[K.F_WS:K.F_WL + 1] = self.noise_rng.standard_normal((2, n))
+        f[K.F_WS:K.F_WL + 1] = self._w0
 
         self.pedal = f[K.F_PEDAL]
         self.a_ref = f[K.F_A_REF]

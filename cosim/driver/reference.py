@@ -66,9 +66,7 @@ class ReferenceDriverModel(_DriverBase):
         throttle_gain: tuple[np.ndarray, np.ndarray] | None = None,
         noise_rng: np.random.Generator | None = None,
     ):
-        if noise_rng is None:  # the perception errors' own stream, derived from rng
-            noise_rng = rng.spawn(1)[0]
-        super().__init__(population, params, dt, a_max, b_max, throttle_gain, noise_rng)
+        super().__init__(population, params, dt, a_max, b_max, rng, throttle_gain, noise_rng)
         n = self.n
         self.tau = np.asarray(population.tau, dtype=float)
         self.cls = np.asarray(population.cls, dtype=np.int8)
@@ -83,7 +81,7 @@ class ReferenceDriverModel(_DriverBase):
         self._attention = Distraction(n, params, rng)
         self._captured = self._attention.captured
         self._dv_held = np.zeros(n)  # m/s, relative speed perceived at the last action point
-        self._w = self.noise_rng.standard_normal((2, n)) if self.noise else np.zeros((2, n))
+        self._w = self._w0.copy()
         self._scene = np.empty((4, n))
         self._mem_gap = np.full(n, np.inf)  # m, remembered gap (distracted_memory)
         self._mem_vl = np.zeros(n)  # m/s, remembered leader speed
