@@ -28,6 +28,7 @@ import dataclasses
 import functools
 import tomllib
 from dataclasses import dataclass, field
+from importlib.resources import files
 from pathlib import Path
 from typing import Any, Literal
 
@@ -39,9 +40,12 @@ from cosim.fcw.params import FcwParams
 from cosim.metrics.collisions import AttributionParams
 from cosim.network.params import RadioParams
 
-REPO_ROOT = Path(__file__).resolve().parent.parent
-NETS_DIR = REPO_ROOT / "sumo_nets"
-DEFAULT_SCENARIO = Path(__file__).resolve().parent / "data" / "paper_study.toml"
+DATA_DIR = Path(str(files("cosim") / "data"))
+"""cosim's package data (an installed cosim's copy): the networks, the NGSIM extractions, the
+packaged scenarios"""
+NETS_DIR = DATA_DIR / "nets"
+"""the shipped networks, NETS_DIR/NAME/NAME.net.xml (built by sumo_nets/NAME/build.py)"""
+DEFAULT_SCENARIO = DATA_DIR / "paper_study.toml"
 
 
 @dataclass(frozen=True)
@@ -49,7 +53,8 @@ class NetworkParams:
     """Which SUMO network the fleet drives on and how SUMO moves it sideways."""
 
     net: str = "ring_2km"
-    """a network shipped in sumo_nets/ (by name) or a path to a .net.xml (relative to the scenario)"""
+    """a network shipped with cosim (by name: ring_2km, urban_grid, motorway_ramp) or a path to a
+    .net.xml or .net.xml.gz (relative to the scenario file)"""
     lane_change: bool = True
     """SUMO's lane-change model (LC2013) moves vehicles between lanes; false: strategic changes only"""
     lookahead: float = 250.0
@@ -194,12 +199,19 @@ class Scenario:
 
 def is_net_path(net: str) -> bool:
     """Whether ``network.net`` is a file path (``.net.xml``, ``.net.xml.gz`` or anything with a
-    ``/``); otherwise it names a network shipped in sumo_nets/."""
+    ``/``); otherwise it names a network shipped with cosim (:data:`NETS_DIR`)."""
     return net.endswith((".xml", ".xml.gz")) or "/" in net
 
 
+def shipped_networks() -> list[str]:
+    """Names of the networks shipped with cosim."""
+    if not NETS_DIR.is_dir():
+        return []
+    return sorted(p.name for p in NETS_DIR.iterdir() if (p / f"{p.name}.net.xml").is_file())
+
+
 def resolve_net(net: str, base_dir: str = "") -> Path:
-    """Path of a network given by name (sumo_nets/NAME/NAME.net.xml) or by file path."""
+    """Path of a network given by name (:data:`NETS_DIR`/NAME/NAME.net.xml) or by file path."""
     if not is_net_path(net):
         return NETS_DIR / net / f"{net}.net.xml"
     p = Path(net).expanduser()
@@ -214,7 +226,7 @@ def validate_network(scenario: Scenario) -> None:
     (:func:`check_fleet_fits`). Raises :class:`ConfigError` (field, value, what is allowed)."""
     path = scenario.net_file
     if not path.is_file():
-        known = sorted(p.name for p in NETS_DIR.iterdir() if p.is_dir()) if NETS_DIR.is_dir() else []
+        known = shipped_networks()
         raise ConfigError("network.net", scenario.network.net,
                           f"no such network file ({path}); shipped networks: {', '.join(known)}")
     lanes = net_lanes(path)

@@ -2,9 +2,9 @@ from pathlib import Path
 
 import pytest
 
-REPO = Path(__file__).resolve().parent.parent
+from cosim.scenario import NETS_DIR
 
 
 @pytest.fixture
 def ring_net() -> Path:
-    return REPO / "sumo_nets" / "ring_2km" / "ring_2km.net.xml"
+    return NETS_DIR / "ring_2km" / "ring_2km.net.xml"

@@ -8,9 +8,11 @@ from __future__ import annotations
 
 import argparse
 import sys
+from pathlib import Path
 
 from cosim.config import ConfigError
 
+from .data import data_dir
 from .loader import FORMATS, NgsimError
 
 
@@ -25,7 +27,9 @@ def add_parser(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParse
         description="Derive the driver population of MODEL.md section 3 from NGSIM trajectories; "
         "writes population.toml, analysis.json, comparison.md and PNG figures into --out.",
     )
-    a.add_argument("file", help="trajectory file (CSV or CSV.gz)")
+    a.add_argument("file", help="trajectory file (CSV or CSV.gz), or the name of an extraction "
+                               "cosim ships (cosim/data/ngsim/, e.g. "
+                               "i80_0400-0415_coifman_li_2017_reextracted.csv.gz)")
     a.add_argument("--out", required=True, metavar="DIR", help="output directory")
     a.add_argument("--format", default="auto", choices=("auto", *FORMATS),
                    help="input format (default: detected from the columns)")
@@ -43,6 +47,16 @@ def add_parser(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParse
     return ngsim
 
 
+def shipped_or_path(file: str) -> Path:
+    """``file`` as given when it exists (or names a directory); else, when it is a bare name of
+    an extraction shipped with cosim (:func:`cosim.ngsim.data.data_dir`), that file."""
+    p = Path(file).expanduser()
+    if p.exists() or p.name != file:
+        return p
+    shipped = data_dir() / file
+    return shipped if shipped.is_file() else p
+
+
 def run_analyze(args: argparse.Namespace) -> int:
     """Run ``ngsim analyze`` for parsed ``args``; returns the exit code (0 ok, 2 bad input)."""
     from .analysis import AnalysisParams
@@ -56,7 +70,7 @@ def run_analyze(args: argparse.Namespace) -> int:
             min_speed=getattr(args, "min_speed", 1.0),
         )
         res = analyze(
-            args.file, args.out, fmt=args.format, units=args.units, params=params,
+            shipped_or_path(args.file), args.out, fmt=args.format, units=args.units, params=params,
             figures=not getattr(args, "no_figures", False),
         )
     except (NgsimError, ConfigError) as err:

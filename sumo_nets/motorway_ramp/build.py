@@ -17,6 +17,8 @@ a vehicle that reaches it leaves and its driver is re-inserted in the largest fr
 a crash, so the fleet size stays constant.
 
 Run:  python sumo_nets/motorway_ramp/build.py [OUT_DIR]   (netconvert from the eclipse-sumo wheel)
+writes the plain XML next to this script and cosim/data/nets/motorway_ramp/motorway_ramp.net.xml
+(the package data cosim ships); with OUT_DIR, both into OUT_DIR.
 """
 
 from __future__ import annotations
@@ -27,6 +29,7 @@ from pathlib import Path
 
 HERE = Path(__file__).resolve().parent
 NAME = "motorway_ramp"
+NET_DIR = HERE.parents[1] / "cosim" / "data" / "nets" / NAME  # what cosim ships
 SPEED_MAIN = 33.33  # m/s = 120 km/h
 SPEED_RAMP = 22.22  # m/s = 80 km/h
 LANE_WIDTH = 3.5  # m
@@ -74,11 +77,13 @@ def write_plain(prefix: Path) -> None:
         "<connections>\n" + "\n".join(cons) + "\n</connections>\n")
 
 
-def main(out_dir: Path = HERE) -> int:
-    """Write the plain XML and the network into ``out_dir`` (default: next to this script)."""
+def main(out_dir: Path | None = None) -> int:
+    """Write the plain XML and the network into ``out_dir`` (default: the plain XML next to
+    this script, the network into cosim's package data, :data:`NET_DIR`)."""
     import sumo  # the eclipse-sumo wheel
 
-    prefix = Path(out_dir) / NAME
+    prefix = Path(out_dir or HERE) / NAME
+    net_dir = Path(out_dir or NET_DIR)
     write_plain(prefix)
     netconvert = Path(sumo.SUMO_HOME) / "bin" / "netconvert"
     cmd = [
@@ -88,10 +93,10 @@ def main(out_dir: Path = HERE) -> int:
         "--connection-files", str(prefix.with_suffix(".con.xml")),
         "--no-turnarounds", "true",
         "--offset.disable-normalization", "true",
-        "--output-file", str(Path(out_dir) / f"{NAME}.net.xml"),
+        "--output-file", str(net_dir / f"{NAME}.net.xml"),
     ]
     return subprocess.call(cmd)
 
 
 if __name__ == "__main__":
-    sys.exit(main(Path(sys.argv[1]) if len(sys.argv) > 1 else HERE))
+    sys.exit(main(Path(sys.argv[1]) if len(sys.argv) > 1 else None))

@@ -1,9 +1,11 @@
 """Build the 2 km closed ring: plain node/edge XML -> netconvert -> ring_2km.net.xml.
 
 Four quarter-circle edges (500 m each along the polyline) with a smooth circular shape, three lanes
-(README: "Why three lanes"), no internal junction links so that the lane lengths add up to exactly
+(docs/model.md, "Why three lanes"), no internal junction links so that the lane lengths add up to exactly
 2,000 m and a vehicle passes from one edge to the next without a junction lane in between.
-Run:  python sumo_nets/ring_2km/build.py   (uses netconvert from the eclipse-sumo wheel)
+Run:  python sumo_nets/ring_2km/build.py [OUT_DIR]   (uses netconvert from the eclipse-sumo wheel)
+writes the plain XML next to this script and cosim/data/nets/ring_2km/ring_2km.net.xml (the
+package data cosim ships); with OUT_DIR, both into OUT_DIR.
 """
 
 from __future__ import annotations
@@ -14,7 +16,8 @@ import sys
 from pathlib import Path
 
 HERE = Path(__file__).resolve().parent
-CIRCUMFERENCE = 2000.0  # m, MODEL.md section 2
+NET_DIR = HERE.parents[1] / "cosim" / "data" / "nets" / "ring_2km"  # what cosim ships
+CIRCUMFERENCE = 2000.0  # m, docs/model.md section 2 (the paper's ring)
 N_EDGES = 4
 POINTS_PER_EDGE = 45  # shape points per quarter: 2 degrees apart, polyline within 0.01 % of the arc
 LANES = 3
@@ -46,10 +49,12 @@ def write_plain(prefix: Path) -> None:
     prefix.with_suffix(".edg.xml").write_text("<edges>\n" + "\n".join(edges) + "\n</edges>\n")
 
 
-def main() -> int:
+def main(out_dir: Path | None = None) -> int:
+    """Write the plain XML and the network into ``out_dir`` (default: the plain XML next to
+    this script, the network into cosim's package data, :data:`NET_DIR`)."""
     import sumo  # the eclipse-sumo wheel
 
-    prefix = HERE / "ring_2km"
+    prefix = Path(out_dir or HERE) / "ring_2km"
     write_plain(prefix)
     netconvert = Path(sumo.SUMO_HOME) / "bin" / "netconvert"
     cmd = [
@@ -59,10 +64,10 @@ def main() -> int:
         "--no-internal-links", "true",
         "--no-turnarounds", "true",
         "--offset.disable-normalization", "true",
-        "--output-file", str(HERE / "ring_2km.net.xml"),
+        "--output-file", str(Path(out_dir or NET_DIR) / "ring_2km.net.xml"),
     ]
     return subprocess.call(cmd)
 
 
 if __name__ == "__main__":
-    sys.exit(main())
+    sys.exit(main(Path(sys.argv[1]) if len(sys.argv) > 1 else None))

@@ -12,6 +12,7 @@ traffic and right-of-way conflicts inside junctions (the dil driver does not per
 issue 15; SUMO's own model does in cfm mode).
 
 Run:  python sumo_nets/urban_grid/build.py [OUT_DIR]   (netgenerate from the eclipse-sumo wheel)
+writes cosim/data/nets/urban_grid/urban_grid.net.xml (the package data cosim ships), or OUT_DIR.
 """
 
 from __future__ import annotations
@@ -21,6 +22,7 @@ import sys
 from pathlib import Path
 
 HERE = Path(__file__).resolve().parent
+NET_DIR = HERE.parents[1] / "cosim" / "data" / "nets" / "urban_grid"  # what cosim ships
 JUNCTIONS = 5  # per direction
 BLOCK = 200.0  # m between junctions
 LANES = 2  # per direction
@@ -36,8 +38,8 @@ def junction_ids() -> tuple[list[str], list[str]]:
     return [j for j in ids if j not in corner], sorted(corner)
 
 
-def main(out_dir: Path = HERE) -> int:
-    """Write the network into ``out_dir`` (default: next to this script)."""
+def main(out_dir: Path = NET_DIR) -> int:
+    """Write the network into ``out_dir`` (default: cosim's package data, :data:`NET_DIR`)."""
     import sumo  # the eclipse-sumo wheel
 
     netgenerate = Path(sumo.SUMO_HOME) / "bin" / "netgenerate"
@@ -61,4 +63,4 @@ def main(out_dir: Path = HERE) -> int:
 
 
 if __name__ == "__main__":
-    sys.exit(main(Path(sys.argv[1]) if len(sys.argv) > 1 else HERE))
+    sys.exit(main(Path(sys.argv[1]) if len(sys.argv) > 1 else NET_DIR))

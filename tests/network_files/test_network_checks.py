@@ -20,6 +20,7 @@ import pytest
 from cosim.config import ConfigError
 from cosim.engine import run
 from cosim.scenario import (
+    NETS_DIR,
     check_fleet_fits,
     is_net_path,
     load_scenario,
@@ -28,8 +29,7 @@ from cosim.scenario import (
     scenario_from_dict,
 )
 
-REPO = Path(__file__).resolve().parents[2]
-RING = REPO / "sumo_nets" / "ring_2km" / "ring_2km.net.xml"
+RING = NETS_DIR / "ring_2km" / "ring_2km.net.xml"
 COSIM = [sys.executable, "-m", "cosim.cli"]
 
 

@@ -71,3 +71,18 @@ def test_unknown_format_choice_rejected_by_argparse(capsys):
     with pytest.raises(SystemExit) as exc:
         parse(["ngsim", "analyze", "f.csv", "--out", "d", "--format", "xml"])
     assert exc.value.code == 2
+
+
+def test_a_bare_name_is_a_shipped_extraction(tmp_path, monkeypatch):
+    """``cosim ngsim analyze NAME``: a name that is no file here is looked up among the
+    extractions cosim ships (package data); an existing file or any path is taken as given."""
+    from cosim.ngsim.cli import shipped_or_path
+    from cosim.ngsim.data import data_dir
+
+    monkeypatch.chdir(tmp_path)
+    assert shipped_or_path(EMD) == data_dir() / EMD
+    assert shipped_or_path(EMD).is_file()
+    (tmp_path / EMD).write_text("mine")
+    assert shipped_or_path(EMD).resolve() == (tmp_path / EMD).resolve()  # the local file wins
+    assert shipped_or_path("sub/" + EMD).parts[-2:] == ("sub", EMD)  # a path: as given
+    assert shipped_or_path("nothing.csv").name == "nothing.csv"  # left to the loader's error

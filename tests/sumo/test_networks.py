@@ -1,7 +1,8 @@
 """The shipped networks beyond the ring, and the odometer against SUMO's own measure.
 
-- sumo_nets/urban_grid and sumo_nets/motorway_ramp are built by their scripts (netgenerate /
-  netconvert from the eclipse-sumo wheel): rebuilding gives the shipped network;
+- the ring, urban_grid and motorway_ramp are built by their scripts in sumo_nets/NAME/
+  (netgenerate / netconvert from the eclipse-sumo wheel): rebuilding gives the shipped network
+  (cosim/data/nets/NAME/, package data);
 - each is selectable by name and runs in cfm and dil mode on the real SUMO (dil crashes are
   expected there until the driver perceives lights and lane ends, issue 15; not asserted);
 - ``distance`` in vehicles.parquet is what SUMO measured: the sum of the tripinfo routeLength of
@@ -25,6 +26,7 @@ from cosim.scenario import NETS_DIR, load_scenario
 pytestmark = pytest.mark.sumo
 
 NEW_NETS = ["urban_grid", "motorway_ramp"]
+BUILD_SCRIPTS = Path(__file__).resolve().parents[2] / "sumo_nets"
 
 
 def scenario(net: str, mode: str, duration: float = 30.0, vehicles: int = 60, **extra):
@@ -40,9 +42,9 @@ def net_body(path: Path) -> str:
     return text[text.index("<net "):]
 
 
-@pytest.mark.parametrize("name", NEW_NETS)
+@pytest.mark.parametrize("name", ["ring_2km", *NEW_NETS])
 def test_build_script_rebuilds_the_shipped_network(name, tmp_path):
-    r = subprocess.run([sys.executable, str(NETS_DIR / name / "build.py"), str(tmp_path)],
+    r = subprocess.run([sys.executable, str(BUILD_SCRIPTS / name / "build.py"), str(tmp_path)],
                        capture_output=True, text=True, timeout=120)
     assert r.returncode == 0, r.stderr
     assert net_body(tmp_path / f"{name}.net.xml") == net_body(NETS_DIR / name / f"{name}.net.xml")
