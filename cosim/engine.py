@@ -147,6 +147,7 @@ class Engine:
         # the fused kernels of cosim.engine_kernel (dil step, FCW step); False: the staged
         # path, kernel by kernel (the same results; the tests compare the two)
         self.fused = True
+        self._init_snapshots()
         if scenario.mode == "dil":
             self._init_dil()
         self._init_observers()
@@ -340,11 +341,9 @@ class Engine:
             # SUMO's files inside the private directory: nothing is left in /tmp, even on SIGKILL
             with tempfile.TemporaryDirectory(prefix="cosim-", dir=self._work) as tmp:
                 self.bridge.start(self.driver_types(), tmp)
+                self._sumo_dir = Path(tmp)  # SUMO's state files of snapshots (issue 18)
                 try:
-                    if self.placement is None:
-                        self.bridge.insert_fleet_evenly(sc.fleet.depart_speed)
-                    else:
-                        self._place(self.placement)
+                    self._begin()
                     self._loop(n_steps, bar)
                 finally:
                     try:
@@ -359,7 +358,15 @@ class Engine:
         wall = time.perf_counter() - wall0
         return self._results(wall, error), error
 
+    def _begin(self) -> None:
+        """The fleet onto the road (SUMO started), or a checkpoint's state (a resumed run)."""
+        if self.placement is None:
+            self.bridge.insert_fleet_evenly(self.sc.fleet.depart_speed)
+        else:
+            self._place(self.placement)
+
     def _loop(self, n_steps: int, bar) -> None:
+        """Steps ``steps_done .. n_steps - 1`` (a whole run: from 0)."""
         bridge = self.bridge
         sc = self.sc
         # cfm mode without observers reads SUMO only when a statistic is sampled
@@ -374,7 +381,10 @@ class Engine:
         step, pull, observe = bridge.step, bridge.pull, self._observe
         drive = self._drive if dil else self._apply_scripts
         stopping = _stop.is_set
-        for k in range(n_steps):
+        hook = self._step_hook  # checkpoints and counterfactual bookkeeping (issue 18)
+        if self._cf is not None:
+            observe = self._cf.observe
+        for k in range(self.steps_done, n_steps):
             if stopping():  # SIGINT / SIGTERM / the sweep was stopped: end at this step
                 raise _stop.Interrupted(_stop.requested())
             collisions = step()
@@ -405,6 +415,8 @@ class Engine:
                 observe(k)
             if tracing:
                 self._trace()
+            if hook is not None:
+                hook(k)
             if bar is not None and int(t) > last_bar:
                 bar.update(int(t) - last_bar)
                 last_bar = int(t)
@@ -459,11 +471,18 @@ class Engine:
         if self.sc.mode != "dil":
             raise ValueError("schedule_distraction needs mode = 'dil' (cfm has no driver model)")
 
-        def episode(env):
-            yield env.timeout(t_start - env.now)
-            self.driver.distract(np.array([row]), env.now, duration)
+        at = self.env.now + (t_start - self.env.now)  # when SimPy fires it
+        self._scripted.append([int(row), float(at), float(duration), False])
+        self.env.process(self._scripted_episode(len(self._scripted) - 1))
 
-        self.env.process(episode(self.env))
+    def _scripted_episode(self, i: int):
+        """The SimPy process of scripted episode ``i`` (re-created by :meth:`restore` while it
+        has not fired): fires at its time exactly, whenever it was (re-)created."""
+        env = self.env
+        ep = self._scripted[i]
+        yield env.timeout(_exact_delay(env.now, ep[1]))
+        ep[3] = True
+        self.driver.distract(np.array([ep[0]]), env.now, ep[2])
 
     def _trace(self) -> None:
         r = self.trace_rows
@@ -772,6 +791,113 @@ class Engine:
         # metadata last: "complete": true only once everything else is on disk
         _write_atomic(out / "metadata.json",
                       lambda p: p.write_text(json.dumps(res.metadata, indent=2) + "\n"))
+
+
+    # ------------------------------------------------------------------ snapshots (issue 18)
+    _snapshot_exclude = ("env", "_rundir", "_work", "out_dir", "overwrite", "progress",
+                         "_sumo_dir", "_cf", "_step_hook", "_snap_seq", "_session_tmp")
+    """Not part of a snapshot: the SimPy environment (restarted from plain state), where the
+    run writes, and the snapshot / counterfactual machinery itself."""
+
+    def _init_snapshots(self) -> None:
+        self._scripted: list[list] = []  # scripted distractions: [row, time, duration, fired]
+        self._sumo_dir: Path | None = None
+        self._cf = None  # the counterfactual warning outcomes (cosim.fcw.counterfactual)
+        self._step_hook = None  # called after every step with its index (checkpoints)
+        self._snap_seq = 0
+        self._session_tmp = None
+
+    def snapshot(self) -> dict[str, Any]:
+        """The whole co-simulation now, between two steps: SUMO's state (a state file's bytes)
+        and every piece of cosim's (:mod:`cosim.snapshot`: the bridge's fleet and lane tables,
+        driver matrices and delay lines, vehicle dynamics, radio buffers and tracks, FCW
+        episodes, the warning log, the aftermath's queues, statistics, every random generator),
+        plus the SimPy clock. ``restore(snap)`` puts it back, any number of times; the snapshot
+        is plain data (pickled by checkpoints)."""
+        from cosim.snapshot import capture
+
+        if self._sumo_dir is None:
+            raise RuntimeError("snapshot() needs a started simulation (inside run() or start())")
+        self._snap_seq += 1
+        data = self.bridge.save_sumo_state(self._sumo_dir / f"snapshot-{self._snap_seq}.xml")
+        return {"kind": "cosim-snapshot", "version": 1, "t": self.t,
+                "steps_done": self.steps_done, "env_now": float(self.env.now), "sumo": data,
+                "py": capture(self)}
+
+    def restore(self, snap: dict[str, Any]) -> None:
+        """Back to ``snap`` (from :meth:`snapshot` of this engine, or of a run of the same
+        scenario: a resumed run): cosim's state in place, then SUMO's, then what SUMO's state
+        file does not keep (speed and lane-change modes, commanded speeds, relaxed headways),
+        then the SimPy processes re-created at their next event times."""
+        from cosim.snapshot import SnapshotError, restore
+
+        if not isinstance(snap, dict) or snap.get("kind") != "cosim-snapshot":
+            raise SnapshotError("not a snapshot made by Engine.snapshot()")
+        if self._sumo_dir is None:
+            raise RuntimeError("restore() needs a started simulation (inside run() or start())")
+        restore(self, snap["py"])
+        commanded = self.bridge.commanded_speeds()
+        commanded.update(self.aftermath.commanded_speeds())
+        self._snap_seq += 1
+        self.bridge.load_sumo_state(snap["sumo"], self._sumo_dir / f"load-{self._snap_seq}.xml",
+                                    commanded)
+        self.aftermath.reapply_sumo()
+        self._restart_env(snap["env_now"])
+
+    def _restart_env(self, now: float) -> None:
+        """The SimPy environment at ``now`` with its processes re-created from plain state: the
+        radio's broadcasts at the batch due next, scripted distractions that have not fired.
+        (The environment object stays: the loop holds it. SimPy 4 keeps its clock in ``_now``
+        and its events in ``_queue``.)"""
+        env = self.env
+        env._now = now
+        env._queue.clear()
+        if self.radio is not None:
+            self.radio.restart(env)
+        for i, ep in enumerate(self._scripted):
+            if not ep[3]:
+                env.process(self._scripted_episode(i))
+
+    # -- stepping by hand (tests, notebooks): start, advance, peek_results, close
+    def start(self) -> None:
+        """Start SUMO and put the fleet on the road, to step the run with :meth:`advance`
+        instead of :meth:`run` (outputs are not written; :meth:`close` ends it)."""
+        self._session_tmp = tempfile.TemporaryDirectory(prefix="cosim-")
+        tmp = self._session_tmp.name
+        self.bridge.start(self.driver_types(), tmp)
+        self._sumo_dir = Path(tmp)
+        self._begin()
+
+    def advance(self, until: float) -> None:
+        """Step until the simulated time ``until`` (s; whole steps)."""
+        n = int(round(until / self.sc.step_length))
+        if n > self.steps_done:
+            self._loop(n, None)
+
+    def peek_results(self) -> Results:
+        """:class:`Results` of the run so far (closes the open warning windows: restore a
+        snapshot afterwards to go on from before)."""
+        self.bridge.update_odometer()
+        return self._results(0.0, None)
+
+    def close(self) -> None:
+        self.bridge.close()
+        if self._session_tmp is not None:
+            self._session_tmp.cleanup()
+            self._session_tmp = None
+            self._sumo_dir = None
+
+
+def _exact_delay(now: float, at: float) -> float:
+    """A delay d with now + d == at exactly in floating point (SimPy schedules now + d): a
+    re-created process fires at the very time the original would have."""
+    d = at - now
+    for _ in range(4):
+        got = now + d
+        if got == at:
+            break
+        d = np.nextafter(d, np.inf if got < at else -np.inf)
+    return max(0.0, float(d))
 
 
 class RunIncomplete(RuntimeError):

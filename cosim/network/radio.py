@@ -878,8 +878,7 @@ class Radio:
         st.add_links(d2, ok)
 
     # ------------------------------------------------------------------ the process
-    def _run(self) -> Generator[simpy.Event, Any, None]:
-        j = 0
+    def _run(self, j: int = 0) -> Generator[simpy.Event, Any, None]:
         while True:
             wake = self.t0 + j * self.interval + WAKE_DELAY
             delay = wake - self.env.now
@@ -887,6 +886,18 @@ class Radio:
                 yield self.env.timeout(delay)
             self._batch(j)
             j += 1
+
+    # ------------------------------------------------------------------ snapshots (issue 18)
+    _snapshot_exclude = ("env", "process")
+    """The SimPy environment and the broadcast process: :meth:`restart` re-creates the process
+    from plain state (everything else of the radio is captured by :mod:`cosim.snapshot`)."""
+
+    def restart(self, env: simpy.Environment) -> None:
+        """After a restore: the broadcast process again in ``env``, at the batch it was to run
+        next (batch j runs at t0 + j h + 1 ns; ``batches`` counts the batches run so far, the
+        generator's own counter). ``env.now`` must be the snapshot's."""
+        self.env = env
+        self.process = env.process(self._run(self.batches))
 
     def _build_neighbours(self) -> None:
         rows = np.flatnonzero(self.active)

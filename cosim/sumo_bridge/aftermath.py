@@ -311,6 +311,21 @@ class Aftermath:
                 with contextlib.suppress(self.bridge.api.TraCIException):
                     self.bridge.v.setTau(self.bridge.ids[q], self.bridge.types[q].tau)
 
+    def reapply_sumo(self) -> None:
+        """After SUMO's state was loaded (a restored snapshot, issue 18): the relaxed headways
+        of insertions in progress again (a state file does not keep ``setTau``)."""
+        for rows in self._tau_restore.values():
+            for q in rows:
+                if self.bridge.ids[q] is not None:
+                    with contextlib.suppress(self.bridge.api.TraCIException):
+                        self.bridge.v.setTau(self.bridge.ids[q], INSERT_TAU)
+
+    def commanded_speeds(self) -> dict[int, float]:
+        """{row: m/s} of the sliding wrecks: the speed :meth:`slide` commanded last."""
+        st = self.bridge.state
+        return {r: float(self.wreck_speed[r]) for r in np.flatnonzero(self.sliding).tolist()
+                if self.bridge.ids[r] is not None and st.active[r]}
+
     def secure_gap(self, row: int, v, leader: int, v_leader, tau: float | None = None):
         """m, the net gap (beyond its minGap) SUMO's insertion check asks of driver ``row`` at
         speed ``v`` (scalar or array) behind a leader at ``v_leader`` (``leader`` -1: a standing

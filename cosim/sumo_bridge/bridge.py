@@ -209,6 +209,8 @@ class SumoBridge:
             "--duration-log.disable", "true",
             # an arrived vehicle (a dead end) stays readable for one step: its odometer
             "--keep-after-arrival", f"{self.dt}",
+            # snapshots (cosim.snapshot, issue 18): exact floats and SUMO's random state
+            "--save-state.precision", "17", "--save-state.rng", "true",
             *self._extra,
         ]
 
@@ -546,6 +548,7 @@ class SumoBridge:
             return
         self.v.setSpeedMode(vid, SPEED_MODE_OVERRIDE)
         self.v.setSpeed(vid, speed)
+        self._sent[row] = speed  # (a restored snapshot commands it again)
 
     def hold(self, rows: np.ndarray) -> None:
         """Wrecks: all checks off (speed mode 32), no lane changes, commanded speed 0 (a
@@ -683,5 +686,61 @@ class SumoBridge:
         out["leader"] = np.array(lead)
         out["gap"] = np.array(gap)
         out["length"] = np.array([v.getLength(i) for i in ids])
+        return out
+
+    # ----------------------------------------------------------------- snapshots (issue 18)
+    _snapshot_exclude = (
+        # API handles and libsumo's raw bindings (re-bound by start(), unchanged by a restore)
+        "api", "v", "sim", "_get_pos", "_get_speed", "_get_leader", "_set_speed",
+        "_get_lane_ids",
+        # static tables of the network (read once; nothing changes them)
+        "lanes", "lane_index", "succ", "_lane_ids", "_drive_lanes",
+    )
+    """What :meth:`snapshot` leaves out of the bridge's ``__dict__`` (everything else, arrays
+    added later included, is captured generically by :mod:`cosim.snapshot`)."""
+
+    def save_sumo_state(self, path: str | Path) -> bytes:
+        """SUMO's whole state (``simulation.saveState``, 17 digits, its random generators) as
+        the bytes of a state file written at ``path``."""
+        path = Path(path)
+        self.sim.saveState(str(path))
+        return path.read_bytes()
+
+    def load_sumo_state(self, data: bytes, path: str | Path, commanded: dict[int, float]) -> None:
+        """Load a state saved by :meth:`save_sumo_state` (``data`` written to ``path`` first),
+        then set again what a SUMO state file does not keep (measured with libsumo 1.28): the
+        speed mode (loaded vehicles have the default 31), the lane-change mode (default 1621),
+        the commanded speed of ``setSpeed`` (lost: the vehicle would follow SUMO's model) and a
+        vehicle's own headway (``setTau`` of a relaxed re-insertion; re-applied by the
+        aftermath). Routes (``setRoute``), positions, speeds, pending insertions and SUMO's
+        random state are kept. Call after the bridge's Python state was restored: it reads
+        ``ids``, ``state`` and ``commanded`` ({row: m/s} of the vehicles SUMO has under a
+        commanded speed)."""
+        path = Path(path)
+        path.write_bytes(data)
+        self.sim.loadState(str(path))
+        st = self.state
+        lc = LANE_CHANGE_ON if self.lane_change else LANE_CHANGE_STRATEGIC_ONLY
+        for row, vid in enumerate(self.ids):
+            if vid is None or not (st.active[row] or st.pending[row]):
+                continue
+            if self.override or row in self.override_rows or st.wrecked[row]:
+                self.v.setSpeedMode(vid, SPEED_MODE_OVERRIDE)
+            self.v.setLaneChangeMode(vid, 0 if st.wrecked[row] else lc)
+            v = commanded.get(row)
+            if v is not None and st.active[row]:
+                self.v.setSpeed(vid, v)
+
+    def commanded_speeds(self) -> dict[int, float]:
+        """{row: m/s}: the speed SUMO was last commanded for each active vehicle under cosim's
+        control (the drivers' in dil, scripted rows in cfm; wrecks: 0, the aftermath's sliding
+        wrecks are added by the engine)."""
+        st = self.state
+        out = {}
+        for row in np.flatnonzero(st.active).tolist():
+            if st.wrecked[row]:
+                out[row] = 0.0
+            elif (self.override or row in self.override_rows) and np.isfinite(self._sent[row]):
+                out[row] = float(self._sent[row])
         return out
 
