@@ -30,6 +30,7 @@ from cosim.driver.population import CLASSES, Population, sample_population
 from cosim.engine_kernel import (
     BUILTIN,
     dil_step,
+    dil_step_road,
     fcw_finish,
     fcw_prepare,
     fcw_step,
@@ -148,6 +149,7 @@ class Engine:
         # path, kernel by kernel (the same results; the tests compare the two)
         self.fused = True
         self._init_snapshots()
+        self.road = None  # the driver's road perception (dil, networks beyond the ring)
         if scenario.mode == "dil":
             self._init_dil()
         self._init_observers()
@@ -236,6 +238,32 @@ class Engine:
             + (d.speed, d.accel, d.gear, d.rpm)
             + dynamics.kernel_args(vp, sc.step_length, self.pop.n))
         self._dil_step = dil_step
+        self.road = self._init_road()
+        if self.road is not None:
+            self._fused_tail = self._fused_tail + self.road.kernel_args()
+            self._dil_step = dil_step_road
+
+    def _init_road(self):
+        """The road perception (traffic lights, right of way, speed limits, lane ends:
+        :mod:`cosim.sumo_bridge.road`) where the network has any of them; None on the ring."""
+        dp = self.sc.driver
+        if not dp.road_perception:
+            return None
+        from cosim.sumo_bridge.road import RoadPerception, read_road
+
+        b = self.bridge
+        L = b.lanes
+        table = read_road(b.net_file, b.lane_index, b.edge_code, b._lane_edge, b._drive_lanes,
+                          L.speed, L.length)
+        if not table.acts:
+            return None
+        drv = self.driver
+        return RoadPerception(
+            b, table, ref_limit=self.speed_limit, reaction_time=float(dp.reaction_time),
+            dilemma_decel=dp.dilemma_decel, yield_timegap=dp.yield_timegap,
+            yield_accel=dp.yield_accel, limit_decel_factor=dp.limit_decel_factor,
+            lane_end_margin=dp.lane_end_margin, stop_speed=dp.stop_speed,
+            v0_base=self.pop.v0, beta=drv.beta, v0_out=drv.v0)
 
     # ------------------------------------------------------------------ set-up
     def driver_types(self) -> list[DriverType]:
@@ -247,8 +275,14 @@ class Engine:
         krauss = self.sc.mode == "cfm" and self.sc.cfm.model == "krauss"
         model = "Krauss" if krauss else "IDM"
         sigma = float(self.sc.cfm.sigma)
+        # dil with the road perception (networks with lane changes): SUMO's lane-change model
+        # checks the room ahead with the vType's headway; it is told the driver's perception
+        # delay as well, so that it does not put a driver who reacts 1.4 s late into a gap
+        # that only an instant reaction could brake in (ours; measured in the note of issue 15)
+        lc_tau = float(self.sc.driver.reaction_time) if self.road is not None else 0.0
         return [
-            DriverType(accel=float(p.alpha[i]), decel=float(p.beta[i]), tau=float(p.tau[i]),
+            DriverType(accel=float(p.alpha[i]), decel=float(p.beta[i]),
+                       tau=float(p.tau[i]) + lc_tau,
                        min_gap=float(p.s0[i]), delta=float(p.delta),
                        speed_factor=float(p.v0[i] / self.speed_limit), length=length, width=width,
                        model=model, sigma=sigma)
@@ -644,8 +678,11 @@ class Engine:
         """Driver in the loop: perception -> driver -> dynamics -> commanded speed."""
         st = self.bridge.state
         dyn = self.dyn
-        pedal = self.driver.step(self.t, dyn.speed, dyn.accel, st.gap, st.leader_speed,
-                                 st.leader >= 0)
+        if self.road is not None:
+            gap, vl, present = self.road.step(self.t, dyn.speed)
+        else:
+            gap, vl, present = st.gap, st.leader_speed, st.leader >= 0
+        pedal = self.driver.step(self.t, dyn.speed, dyn.accel, gap, vl, present)
         stamp_where(self.last_distracted, self.t, self.driver.distracted)
         self._dyn_step(dyn, pedal, self.sc.step_length, self.sc.vehicle, out=dyn)
         if self.scripts:
@@ -661,6 +698,8 @@ class Engine:
         rows, lanes, counts, pos, _, f_leader, f_gap, dt = b.read()
         t = self.t
         self.driver.prepare(t)
+        if self.road is not None:
+            self.road.read_signals()
         act, val = self._dil_step(rows, lanes, counts, pos, f_leader, f_gap, t, dt,
                                   *self._fused_tail)
         b.send(act, val)

@@ -59,13 +59,15 @@ from cosim.fcw._kernels import (
 from cosim.network import _kernels as _nk
 from cosim.network._kernels import estimate_lazy
 from cosim.sumo_bridge import _kernels as _bk
+from cosim.sumo_bridge import _road as _rk
 from cosim.sumo_bridge._kernels import pull_update, push_select
+from cosim.sumo_bridge._road import road_step
 
 
 def _sources_digest() -> int:
     """A digest of the sources of every kernel module the fused kernels call into."""
     h = hashlib.sha256()
-    for mod in (_bk, _dk, _yk, _fk, _nk):
+    for mod in (_bk, _dk, _yk, _fk, _nk, _rk):
         h.update(Path(mod.__file__).read_bytes())
     return int.from_bytes(h.digest()[:7], "little")  # fits an int64
 
@@ -97,11 +99,43 @@ def _build(digest: int):
         hold = digest >= 0  # always true; the digest in the closure is in numba's cache key
         return push_select(speed, accel, hold, active, pending, wrecked, sent, fresh, st_speed)
 
-    return dil_step
+    @numba.njit(cache=True)
+    def dil_step_road(rows, nonempty, counts, pos, front_leader, front_gap, t, dt_pull,
+                      lane_edge, index_in_edge, veh_length, min_gap, pending, active, wrecked,
+                      lane, last_lane_change, st_pos, st_speed, st_accel, prev_speed, leader,
+                      gap, leader_speed, sent, fresh,
+                      present, f, i8, b, idx, par, table, last_distracted,
+                      speed, accel, gear, rpm, h, substeps, road, gtab, ttab, btab, coef, work,
+                      r_beta, r_v0_base, r_v0, r_route, r_rlen, r_ri, r_rf, r_internal,
+                      r_length, r_speed, r_edge, r_edge_lane0, r_lane_link0, r_to_lane,
+                      r_to_edge, r_via_len, r_via_speed, r_sig_pos, r_state, r_foe0, r_foes,
+                      r_int_link, r_int_rest, r_int_to_lane, r_sig, r_arr, r_occ, r_par, r_gap,
+                      r_vl, r_present):
+        """:func:`dil_step` with the road perception (:func:`cosim.sumo_bridge._road.road_step`)
+        between the fleet update and the drivers: the drivers see its view (the last block:
+        :meth:`cosim.sumo_bridge.road.RoadPerception.kernel_args`), not the bare leader."""
+        pull_update(rows, nonempty, counts, pos, pos, False, front_leader, front_gap, t,
+                    dt_pull, lane_edge, index_in_edge, veh_length, min_gap, pending, active,
+                    lane, last_lane_change, st_pos, st_speed, st_accel, prev_speed, leader,
+                    gap, leader_speed)
+        road_step(t, active, wrecked, lane, st_pos, speed, gap, leader_speed, leader,
+                  veh_length, r_beta, r_v0_base, r_v0, r_route, r_rlen, r_ri, r_rf, r_internal,
+                  r_length, r_speed, r_edge, r_edge_lane0, r_lane_link0, r_to_lane, r_to_edge,
+                  r_via_len, r_via_speed, r_sig_pos, r_state, r_foe0, r_foes, r_int_link,
+                  r_int_rest, r_int_to_lane, r_sig, r_arr, r_occ, r_par, r_gap, r_vl,
+                  r_present)
+        driver_step(t, speed, accel, r_gap, r_vl, r_present, f, i8, b, idx, par, table)
+        stamp_where(last_distracted, t, b[B_DISTRACTED])
+        step_kernel(speed, accel, gear, rpm, f[F_PEDAL], h, substeps, road, gtab, ttab, btab,
+                    coef, work)
+        hold = digest >= 0
+        return push_select(speed, accel, hold, active, pending, wrecked, sent, fresh, st_speed)
+
+    return dil_step, dil_step_road
 
 
 _DIGEST = _sources_digest()
-dil_step = _build(_DIGEST)
+dil_step, dil_step_road = _build(_DIGEST)
 
 
 @numba.njit(cache=True)

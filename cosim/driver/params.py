@@ -194,6 +194,38 @@ class DriverParams:
     """s, full braking lasts at least this long before the exit rule is checked (ours)"""
     stop_speed: float = 0.1
     """m/s, below this the vehicle counts as stopped (emergency exit, ours)"""
+    road_perception: bool = True
+    """the driver perceives the road besides the car ahead (issue 15; dil mode, any network with
+    traffic lights, yield links, lane ends or differing speed limits; no effect on the ring): a red
+    or yellow signal, a junction where it must yield to an approaching foe and the end of its
+    lane are standing obstacles at the stop line / lane end, and v0 follows the lane's speed
+    limit (``cosim.sumo_bridge.road``). They enter the same delayed, attention-limited view as
+    the leader. False: only the leader, v0 from the network's highest limit (before issue 15)"""
+    dilemma_decel: float = 3.0
+    """m/s^2, yellow light: a driver goes on when stopping would need more than this after its
+    reaction time (the dilemma-zone rule of Gazis, Herman & Maradudin 1960, Operations Research
+    8:112, with the 10 ft/s^2 = 3.0 m/s^2 comfortable deceleration of ITE's yellow-interval
+    formula, ITE 2020 'Guidelines for Determining Traffic Signal Change and Clearance Intervals');
+    the same deceleration decides when a driver is committed at a yield link"""
+    yield_timegap: float = 1.0
+    """s, yield links: a foe blocks if it arrives at the junction before the driver has crossed
+    it plus this gap (SUMO's junction model default jmTimegapMinor = 1 s, the time the minor
+    road vehicle keeps from the prioritised one); with the crossing time from rest it gives
+    accepted gaps of 4-6 s, the range of the critical headways of HCM 2010 (Exhibit 19-10:
+    4.1-7.1 s)"""
+    yield_accel: float = 2.0
+    """m/s^2, yield links: the acceleration with which the driver's own and the foes' arrival and
+    clearing times are computed (ours: a typical IDM alpha of the population, 1-2.5 m/s^2;
+    foes are assumed to speed up, which errs on the cautious side)"""
+    limit_decel_factor: float = 0.5
+    """the next lane's lower speed limit is anticipated at this fraction of the driver's
+    comfortable deceleration beta (ours, measured: with 1.0 the IDM free term, which needs
+    v = v0 (1 + b/alpha)^(1/4) to decelerate at b, arrives ~19 % over the new limit)"""
+    lane_end_margin: float = 1.0
+    """s, a lane end (the vehicle must change lanes to follow its route) is perceived once it is
+    within reaction_time + this margin of travel plus the comfortable stopping distance
+    v^2 / (2 beta) (ours: until then the driver expects to change lanes, as SUMO's lane-change
+    model plans it; IDM then brakes at about beta)"""
     fuzzy_resolution: int = 2001
     """points of the sampled control curve and of the skfuzzy universes on [-1, 1]"""
     fuzzy_aggressive: FuzzyClassParams = field(default_factory=_aggressive)
@@ -240,6 +272,11 @@ class DriverParams:
         check_range("emergency_min_duration", self.emergency_min_duration, 0.0, 60.0)
         check_range("stop_speed", self.stop_speed, 0.0, 5.0)
         check_range("standstill_gap", self.standstill_gap, 0.0, 1000.0)
+        check_range("dilemma_decel", self.dilemma_decel, 0.0, 20.0, lo_open=True)
+        check_range("yield_timegap", self.yield_timegap, 0.0, 60.0)
+        check_range("yield_accel", self.yield_accel, 0.0, 20.0, lo_open=True)
+        check_range("limit_decel_factor", self.limit_decel_factor, 0.0, 10.0, lo_open=True)
+        check_range("lane_end_margin", self.lane_end_margin, 0.0, 60.0)
         check(
             isinstance(self.fuzzy_resolution, int) and 101 <= self.fuzzy_resolution <= 100_001,
             "fuzzy_resolution",

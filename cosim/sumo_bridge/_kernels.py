@@ -208,7 +208,7 @@ def push_select(speed, accel, hold, active, pending, wrecked, sent, fresh, st_sp
 
 @njit(cache=True)
 def predict_positions(rows, nonempty, counts, active, lane, st_pos, speed, ts, v_max, pos,
-                      need):
+                      need, lane_length):
     """Lane positions SUMO's Euler step gives without asking it, where that is exact.
 
     A vehicle that was on the road at the last read (``active``), is on the same lane now and
@@ -216,6 +216,8 @@ def predict_positions(rows, nonempty, counts, active, lane, st_pos, speed, ts, v
     ``pos += v * TS`` with the commanded speed (speed mode 32), the same double operation. Those
     positions go to ``pos`` (in the order of ``rows``); the indices q of the other vehicles (new,
     lane changed, edge changed) go to ``need`` for a real read. Returns how many need one.
+    A position past the end of the lane (``lane_length``) is read too: SUMO holds a vehicle at
+    the end of a lane that has no connection on its route, whatever speed it is commanded.
     """
     k = 0
     start = 0
@@ -224,8 +226,9 @@ def predict_positions(rows, nonempty, counts, active, lane, st_pos, speed, ts, v
         for q in range(start, start + counts[li]):
             r = rows[q]
             v = speed[r]
-            if active[r] and lane[r] == ln and 0.0 <= v <= v_max:
-                pos[q] = st_pos[r] + v * ts
+            p = st_pos[r] + v * ts
+            if active[r] and lane[r] == ln and 0.0 <= v <= v_max and p <= lane_length[ln]:
+                pos[q] = p
             else:
                 need[k] = q
                 k += 1

@@ -169,7 +169,9 @@ class SumoBridge:
             raise ValueError(f"{self.net_file}: no lane allows passenger cars")
         self._lane_ids = list(self.lanes.ids)
         edge_code = {e: i for i, e in enumerate(dict.fromkeys(self.lanes.edge))}
+        self.edge_code = edge_code  # edge id -> code (lanes of an edge are contiguous)
         self._lane_edge = np.array([edge_code[e] for e in self.lanes.edge], np.int64)
+        self.road = None  # cosim.sumo_bridge.road.RoadPerception (dil), told every route
         self._index_in_edge = np.asarray(self.lanes.index_in_edge, np.int64)
         self._empty = np.zeros(0)  # stands in for an array a kernel does not read
         self._rows_buf = np.empty(n, np.int64)  # rows of the vehicles pull() found, lane by lane
@@ -272,6 +274,8 @@ class SumoBridge:
         rid = f"r_{vid}"
         self.api.route.add(rid, route)
         self._routes[row] = route
+        if self.road is not None:
+            self.road.set_route(row, route)
         self.v.add(vid, rid, typeID=f"drv{row}" if self.types else "DEFAULT_VEHTYPE",
                    departLane=str(int(self.lanes.index_in_edge[lane])), departPos=f"{pos:.3f}",
                    departSpeed=f"{speed:.3f}")
@@ -452,7 +456,7 @@ class SumoBridge:
             need = self._need_buf[:m]
             k = _k.predict_positions(rows, lanes, n_in, self.state.active, self.state.lane,
                                      self.state.pos, self.state.speed, self._ts,
-                                     PREDICT_MAX_SPEED, pos, need)
+                                     PREDICT_MAX_SPEED, pos, need, self.lanes.length)
             if k:
                 get_pos = self._get_pos
                 for q in need[:k].tolist():
@@ -647,6 +651,8 @@ class SumoBridge:
             try:
                 self.v.setRoute(vid, route[idx:] + ext)
                 self._routes[row] = route + ext
+                if self.road is not None:
+                    self.road.set_route(row, route[idx:] + ext, extension=True)
             except self.api.TraCIException:
                 pass
 

@@ -1,0 +1,297 @@
+"""Compiled kernel of the road perception (:mod:`cosim.sumo_bridge.road`): one call a step.
+
+:func:`road_step` turns each driver's position on its route into what it perceives besides the
+car ahead: the nearest standing obstacle (a stop line it must stop at, the end of its lane) and
+the speed limit it drives to (this lane's, and the next ones' anticipated at a comfortable
+deceleration). Two passes over the rows: the first records, per link, the two earliest
+arrivals of the vehicles approaching it and which links have a vehicle inside the junction;
+the second walks every route ahead, link by link, up to the lookahead.
+
+Link characters are SUMO's (``MSLink`` states, the ``state`` of a ``<connection>`` and the
+characters of a traffic light's state string): ``G`` green with priority, ``g`` green without
+(yield to foes), ``y`` yellow, ``r`` red, ``u`` red-yellow, ``o`` off and blinking (yield),
+``O`` off, no signal; ``M`` major, ``m`` minor (yield), ``=`` all-way stop, ``s`` stop sign,
+``Z`` zipper merge.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numba import njit
+
+# characters of link states (SUMO)
+C_G, C_g, C_y, C_r, C_u, C_o, C_O = ord("G"), ord("g"), ord("y"), ord("r"), ord("u"), ord("o"), ord("O")
+C_M, C_m, C_EQ, C_s, C_Z = ord("M"), ord("m"), ord("="), ord("s"), ord("Z")
+
+# int64 rows of the per-row state matrix
+RI_IDX, RI_DEC, RI_GO, RI_COMMIT, RI_STOPPED, RI_LAST, RI_FLAGS, RI_FIRST, RI_END = range(9)
+N_RI = 9
+# float64 rows of the per-row state matrix
+RF_RED_T, RF_YIELD_T, RF_FIRST_D = 0, 1, 2
+N_RF = 3
+FLAG_RED, FLAG_BLOCKED = 1, 2
+# float parameters
+(Q_REF, Q_TR, Q_DILEMMA, Q_GAP, Q_ACC, Q_LIMIT, Q_MARGIN, Q_LOOKAHEAD, Q_STOP_V) = range(9)
+N_Q = 9
+MAX_HOPS = 8  # links walked ahead at most (and the lookahead)
+STOPPED_AT_LINE = 4.0  # m: a driver standing within this of a stop line has stopped at it
+
+
+@njit(cache=True, inline="always")
+def _t_cover(d, v, a):
+    """s to cover ``d`` m from speed ``v`` accelerating at ``a``."""
+    if d <= 0.0:
+        return 0.0
+    return (math.sqrt(v * v + 2.0 * a * d) - v) / a
+
+
+@njit(cache=True, inline="always")
+def _find_link(lane, edge, lane_link0, link_to_edge):
+    for k in range(lane_link0[lane], lane_link0[lane + 1]):
+        if link_to_edge[k] == edge:
+            return k
+    return -1
+
+
+@njit(cache=True, inline="always")
+def _char(k, link_sig_pos, link_state, sig):
+    p = link_sig_pos[k]
+    if p >= 0 and p < sig.size:
+        return sig[p]
+    return link_state[k]
+
+
+@njit(cache=True, inline="always")
+def _is_red(c):
+    return c == C_r or c == C_u
+
+
+@njit(cache=True)
+def _blocked(k, a_e, l_e, zipper, foe0, foes, occ, arr, gap):
+    """A foe of link ``k`` (a link it must yield to) is in the junction or due while the driver
+    would be crossing it ([a_e, l_e] s from now, plus the time gap either side)."""
+    for q in range(foe0[k], foe0[k + 1]):
+        j = foes[q]
+        if occ[j]:
+            return True
+        for s in range(2):
+            a_f = arr[2 * s, j]
+            l_f = arr[2 * s + 1, j]
+            if not a_f < np.inf:
+                continue
+            if zipper and a_f >= a_e:
+                continue  # a zipper merge: the one that arrives first goes first
+            if a_f < l_e + gap and l_f + gap > a_e:
+                return True
+    return False
+
+
+@njit(cache=True)
+def road_step(t, active, wrecked, lane, pos, speed, gap, leader_speed, leader, veh_length,
+              beta, v0_base, v0_out, route, rlen, ri, rf, lane_internal, lane_length,
+              lane_speed, lane_edge, edge_lane0, lane_link0, link_to_lane, link_to_edge,
+              link_via_len, link_via_speed, link_sig_pos, link_state, foe0, foes, int_link,
+              int_rest, int_to_lane, sig, arr, occ, par, out_gap, out_vl, present):
+    """Obstacles and speed limits of every row, in place.
+
+    Writes ``out_gap``, ``out_vl``, ``present`` (the view the driver perceives: the leader, or
+    a standing obstacle at speed 0 when that is nearer) and ``v0_out`` (the driver's desired
+    speed: ``v0_base`` scaled by the speed it may drive here over the reference limit);
+    updates the per-row state ``ri`` / ``rf`` (route index, yellow decisions, commitments,
+    crossings on red and failures to yield with their times). ``arr`` (4, K) and ``occ`` (K,)
+    are scratch.
+    """
+    n = active.size
+    n_links = occ.size
+    ref = par[Q_REF]
+    t_r = par[Q_TR]
+    a_c = par[Q_DILEMMA]
+    tgap = par[Q_GAP]
+    acc = par[Q_ACC]
+    lim_f = par[Q_LIMIT]
+    margin = par[Q_MARGIN]
+    lookahead = par[Q_LOOKAHEAD]
+    v_stop = par[Q_STOP_V]
+    inf = np.inf
+    for k in range(n_links):
+        occ[k] = False
+        for s in range(4):
+            arr[s, k] = inf
+    # pass 1: route index, the first link of each row, arrivals per link, junction occupancy
+    for i in range(n):
+        ri[RI_FIRST, i] = -1
+        if not active[i] or wrecked[i] or lane[i] < 0:
+            continue
+        L = lane[i]
+        if lane_internal[L]:
+            k = int_link[L]
+            if k >= 0:
+                occ[k] = True
+            continue
+        e = lane_edge[L]
+        j = ri[RI_IDX, i]
+        m = rlen[i]
+        if j < m and route[i, j] != e:
+            for q in range(j + 1, m):
+                if route[i, q] == e:
+                    j = q
+                    break
+            ri[RI_IDX, i] = j
+        if j >= m or route[i, j] != e or j + 1 >= m:
+            continue  # off its known route, or at its end (it leaves the network there)
+        k = _find_link(L, route[i, j + 1], lane_link0, link_to_edge)
+        if k < 0:
+            continue
+        d = lane_length[L] - pos[i]
+        ri[RI_FIRST, i] = k
+        rf[RF_FIRST_D, i] = d
+        c = _char(k, link_sig_pos, link_state, sig)
+        if _is_red(c):
+            continue  # it will not come (it stops at its red light)
+        v = speed[i]
+        a = _t_cover(d, v, acc)
+        lv = _t_cover(d + link_via_len[k] + veh_length[i], v, acc)
+        if a < arr[0, k]:
+            arr[2, k] = arr[0, k]
+            arr[3, k] = arr[1, k]
+            arr[0, k] = a
+            arr[1, k] = lv
+        elif a < arr[2, k]:
+            arr[2, k] = a
+            arr[3, k] = lv
+    # pass 2: walk each route ahead
+    for i in range(n):
+        g0 = gap[i]
+        out_gap[i] = g0
+        out_vl[i] = leader_speed[i]
+        present[i] = leader[i] >= 0
+        if not active[i] or wrecked[i] or lane[i] < 0:
+            continue
+        L = lane[i]
+        v = speed[i]
+        ln = veh_length[i]
+        # a crossing: the vehicle entered the link it approached last step
+        last = ri[RI_LAST, i]
+        if last >= 0:
+            entered = (int_link[L] == last) if lane_internal[L] else (link_to_lane[last] == L)
+            if entered:
+                fl = ri[RI_FLAGS, i]
+                if fl & FLAG_RED:
+                    rf[RF_RED_T, i] = t
+                if fl & FLAG_BLOCKED:
+                    rf[RF_YIELD_T, i] = t
+                ri[RI_LAST, i] = -1
+                ri[RI_COMMIT, i] = -1
+                ri[RI_STOPPED, i] = -1
+        b_a = lim_f * beta[i]
+        allow = lane_speed[L]
+        obs = inf
+        j = ri[RI_IDX, i]
+        m = rlen[i]
+        if lane_internal[L]:
+            k = int_link[L]
+            cur = int_to_lane[L]
+            d_start = lane_length[L] - pos[i] + int_rest[L]
+            if k < 0 or cur < 0:
+                cur = -1
+            else:
+                lim = lane_speed[cur]
+                allow = min(allow, math.sqrt(lim * lim + 2.0 * b_a * max(d_start, 0.0)))
+                d_end = d_start + lane_length[cur]
+                j = j + 1
+            own = False
+        else:
+            cur = L
+            d_end = lane_length[L] - pos[i]
+            own = True
+            if j >= m or route[i, j] != lane_edge[L]:
+                cur = -1  # not on its known route: the lane's limit only
+        first_k = -1
+        first_flags = 0
+        hops = 0
+        while cur >= 0 and hops < MAX_HOPS and j + 1 < m:
+            nxt = route[i, j + 1]
+            k = _find_link(cur, nxt, lane_link0, link_to_edge)
+            if k < 0:
+                if own:
+                    # the lane ends for this route: an obstacle there until SUMO's lane change
+                    # has moved the vehicle (seen once within the reaction distance plus the
+                    # comfortable stopping distance)
+                    show = v * (t_r + margin) + v * v / (2.0 * beta[i])
+                    if d_end <= show or ri[RI_END, i] == cur:
+                        obs = min(obs, d_end)
+                        ri[RI_END, i] = cur  # seen: it stays in view while on this lane
+                    break
+                e = lane_edge[cur]
+                for q in range(edge_lane0[e], edge_lane0[e + 1]):
+                    k = _find_link(q, nxt, lane_link0, link_to_edge)
+                    if k >= 0:
+                        break
+                if k < 0:
+                    break
+            c = _char(k, link_sig_pos, link_state, sig)
+            stop = False
+            zipper = c == C_Z
+            if _is_red(c) or c == C_y:
+                if c == C_y and ri[RI_DEC, i] != k:
+                    # the dilemma zone: go on if stopping would need more than a_c after the
+                    # reaction time (decided once, at the first yellow seen)
+                    ri[RI_DEC, i] = k
+                    room = d_end - v * t_r
+                    ri[RI_GO, i] = 1 if (room <= 0.0 or v * v > 2.0 * a_c * room) else 0
+                stop = not (ri[RI_DEC, i] == k and ri[RI_GO, i] == 1)
+            else:
+                if ri[RI_DEC, i] == k:
+                    ri[RI_DEC, i] = -1
+                if c == C_G or c == C_O or c == C_M:
+                    stop = False
+                else:
+                    must_halt = (c == C_s or c == C_EQ) and ri[RI_STOPPED, i] != k
+                    if must_halt:
+                        stop = True
+                        if v <= v_stop and d_end <= STOPPED_AT_LINE:
+                            ri[RI_STOPPED, i] = k
+                    elif ri[RI_COMMIT, i] != k:
+                        a_e = _t_cover(d_end, v, acc)
+                        l_e = _t_cover(d_end + link_via_len[k] + ln, v, acc)
+                        if _blocked(k, a_e, l_e, zipper, foe0, foes, occ, arr, tgap):
+                            stop = True
+                        elif v * v > 2.0 * a_c * d_end:
+                            ri[RI_COMMIT, i] = k  # it can no longer stop comfortably: it goes
+            if own and first_k < 0:
+                first_k = k
+                if _is_red(c):
+                    first_flags |= FLAG_RED
+                if not (c == C_G or c == C_O or c == C_M or _is_red(c) or c == C_y):
+                    # the true state at this step, whatever the driver perceives or decided
+                    a_e = _t_cover(d_end, v, acc)
+                    l_e = _t_cover(d_end + link_via_len[k] + ln, v, acc)
+                    if _blocked(k, a_e, l_e, zipper, foe0, foes, occ, arr, tgap):
+                        first_flags |= FLAG_BLOCKED
+            if stop:
+                obs = min(obs, d_end)
+                break
+            # through the link onto the next lane
+            vs = link_via_speed[k]
+            if vs < inf:
+                allow = min(allow, math.sqrt(vs * vs + 2.0 * b_a * max(d_end, 0.0)))
+            d_start = d_end + link_via_len[k]
+            if d_start > lookahead:
+                break
+            cur = link_to_lane[k]
+            lim = lane_speed[cur]
+            allow = min(allow, math.sqrt(lim * lim + 2.0 * b_a * d_start))
+            d_end = d_start + lane_length[cur]
+            j += 1
+            own = False
+            hops += 1
+        if not lane_internal[L]:
+            ri[RI_LAST, i] = first_k
+            ri[RI_FLAGS, i] = first_flags
+        v0_out[i] = v0_base[i] * (allow / ref)
+        if obs < g0:
+            out_gap[i] = obs
+            out_vl[i] = 0.0
+            present[i] = True

@@ -1,0 +1,346 @@
+"""What a driver perceives of the road besides the car ahead (dil mode; issue 15).
+
+In dil mode SUMO's own checks are off (speed mode 32), so traffic lights, right of way, speed
+limits and lane ends must come through the driver model. They are read here as arrays and
+handed to the driver as part of the same view as the leader (MODEL.md section 4): a standing
+obstacle (speed 0) at a stop line or a lane end replaces the leader when it is nearer, and v0
+follows the speed limit. The driver's perception delay, field of view, glances and estimation
+errors then act on them as on a braking leader: a driver looking away misses a light change.
+
+What is covered (:func:`cosim.sumo_bridge._road.road_step`):
+
+- **traffic lights**: a red (``r``) or red-yellow (``u``) signal ahead on the route is an
+  obstacle at the stop line. At yellow (``y``) a driver decides once, when it first sees it:
+  it goes on when it can no longer stop with ``dilemma_decel`` after its reaction time
+  (Gazis, Herman & Maradudin 1960; ITE 2020), and then also crosses if the light turns red;
+- **right of way**: on a link that must yield (``m``, ``g``, ``o``, stop ``s`` and all-way
+  stop ``=`` after a full stop, zipper ``Z`` first-come-first-served), the foes it must yield to
+  are those of SUMO's junction logic (the ``response`` bits of the network's ``<request>``
+  elements). A foe blocks if a vehicle is on its junction lanes, or if one of the two vehicles
+  that arrive first at it comes while the driver would be crossing, plus ``yield_timegap``;
+  once it can no longer stop at ``dilemma_decel`` the driver is committed and goes;
+- **speed limits**: v0 = the driver's class factor x the lane's limit, and the limits of the
+  lanes ahead (junction lanes included: SUMO gives turns a lower speed) are anticipated at
+  ``limit_decel_factor`` x beta;
+- **lane ends**: where the vehicle's lane has no connection to its next route edge it must change
+  lanes; the lane end is an obstacle once within the reaction distance plus the comfortable
+  stopping distance, until SUMO's lane change has moved the vehicle. The end of a route at a
+  network boundary (a dead end) is not an obstacle: the vehicle leaves the network there.
+
+Not covered: pedestrians and crossings, a driver's turn signals, SUMO's internal junctions
+(a left turn waiting inside the junction: the driver decides before entering), priority
+changes of a traffic light program that SUMO computes per phase (the response bits are the
+junction's static ones), and foes other than the two first arriving per link.
+
+Cost: the static tables are read once with sumolib; per step one ``getRedYellowGreenState`` per
+traffic light and one compiled call over all vehicles (no per-vehicle libsumo call).
+"""
+
+from __future__ import annotations
+
+import gzip
+import xml.etree.ElementTree as ET
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from cosim.sumo_bridge import _road as _r
+
+YIELD_STATES = "mgoZs=w"
+"""link characters on which a driver yields (``w``: SUMO's 'allway' right-before-left)"""
+
+
+@dataclass(frozen=True)
+class RoadTable:
+    """Static link tables of a network, in the bridge's lane indices (``LaneTable`` order)."""
+
+    lane_link0: np.ndarray  # (L+1,) int64, links of lane l: lane_link0[l]:lane_link0[l+1]
+    link_to_lane: np.ndarray  # (K,) int64
+    link_to_edge: np.ndarray  # (K,) int64, edge code
+    link_via_len: np.ndarray  # (K,) m, length of the junction lanes
+    link_via_speed: np.ndarray  # (K,) m/s, lowest speed limit of the junction lanes (inf: none)
+    link_sig_pos: np.ndarray  # (K,) int64, position in the concatenated signal string, -1: none
+    link_state: np.ndarray  # (K,) uint8, the static link state character
+    foe0: np.ndarray  # (K+1,) int64, links k must yield to: foes[foe0[k]:foe0[k+1]]
+    foes: np.ndarray  # (F,) int64
+    int_link: np.ndarray  # (L,) int64, the link a junction lane belongs to (-1: normal lane)
+    int_rest: np.ndarray  # (L,) m, junction lanes after this one on its link
+    int_to_lane: np.ndarray  # (L,) int64, the lane a junction lane leads to
+    edge_lane0: np.ndarray  # (E+1,) int64, lanes of edge e: edge_lane0[e]:edge_lane0[e+1]
+    tls_ids: tuple[str, ...]
+    tls_len: tuple[int, ...]  # links per traffic light (length of its state string)
+    has_yield: bool  # any link that yields (static state)
+    has_lane_ends: bool  # some lane lacks a connection its edge has
+    has_limits: bool  # the drivable lanes' speed limits differ
+
+    @property
+    def acts(self) -> bool:
+        """Whether the road perception can change anything on this network."""
+        return bool(self.tls_ids) or self.has_yield or self.has_lane_ends or self.has_limits
+
+
+def _open(path: Path):
+    return gzip.open(path, "rb") if path.suffix == ".gz" else path.open("rb")
+
+
+def _responses(net_file: Path) -> dict[str, dict[int, str]]:
+    """junction id -> request index -> response bit string (SUMO's right-of-way logic)."""
+    out: dict[str, dict[int, str]] = {}
+    with _open(net_file) as fh:
+        for _, el in ET.iterparse(fh, events=("end",)):
+            if el.tag == "junction":
+                req = {int(r.get("index")): r.get("response", "")
+                       for r in el.iter("request")}
+                if req:
+                    out[el.get("id")] = req
+                el.clear()
+    return out
+
+
+def _junction_indices(node) -> dict[tuple[str, str], int]:
+    """(from lane, to lane) -> link index within the junction, as SUMO numbers its requests
+    (the order of ``sumolib``'s ``Node.getLinkIndex``, computed once per junction)."""
+    out: dict[tuple[str, str], int] = {}
+    ret = 0
+    inc = {e.getID(): e for e in node.getIncoming()}
+    for lane_id in node._incLanes:  # sumolib keeps the junction's incLanes order here
+        cut = lane_id.rfind("_")
+        if cut <= 0 or lane_id[:cut] not in inc:
+            continue
+        edge = inc[lane_id[:cut]]
+        for c in edge.getLane(int(lane_id[cut + 1:])).getOutgoing():
+            f_fn = c.getFromLane().getEdge().getFunction()
+            t_fn = c.getToLane().getEdge().getFunction()
+            if t_fn == "walkingarea" or (f_fn == "walkingarea" and t_fn != "crossing"):
+                continue
+            out[(c.getFromLane().getID(), c.getToLane().getID())] = ret
+            ret += 1
+    return out
+
+
+def read_road(net_file: str | Path, lane_index: dict[str, int], edge_code: dict[str, int],
+              lane_edge: np.ndarray, drive: np.ndarray, lane_speed: np.ndarray,
+              lane_length: np.ndarray) -> RoadTable:
+    """Build the :class:`RoadTable` of ``net_file``.
+
+    ``lane_index``: lane id -> bridge lane index; ``edge_code``: edge id -> code; ``lane_edge``
+    (L,) the edge code of each lane; ``drive`` the normal lanes passenger cars use;
+    ``lane_speed``, ``lane_length`` (L,) the limits and lengths.
+    """
+    import sumolib
+
+    from cosim.sumo_bridge.geometry import passenger_connection
+
+    net_file = Path(net_file)
+    net = sumolib.net.readNet(str(net_file), withInternal=True)
+    resp = _responses(net_file)
+    n_lanes = len(lane_index)
+    tls_ids = tuple(sorted(t.getID() for t in net.getTrafficLights()))
+    tls_len = []
+    for tid in tls_ids:
+        tl = net.getTLS(tid)
+        idx = [c[2] for c in tl.getConnections()]
+        tls_len.append(max(idx) + 1 if idx else 0)
+    tls_off = dict(zip(tls_ids, np.concatenate([[0], np.cumsum(tls_len)[:-1]]).astype(int)))
+    links = []  # (from lane, to lane, to edge, via len, via speed, sig pos, state, junction, jidx, via lanes)
+    jidx_cache: dict[str, dict] = {}
+    for e in net.getEdges(withInternal=False):
+        for lane in e.getLanes():
+            for c in lane.getOutgoing():
+                if not passenger_connection(c):
+                    continue
+                to = c.getToLane()
+                if to.getEdge().getFunction() == "internal" or to.getID() not in lane_index:
+                    continue
+                via = []
+                v_id = c.getViaLaneID()
+                while v_id:
+                    vl = net.getLane(v_id)
+                    via.append(vl)
+                    nxt = [o for o in vl.getOutgoing()
+                           if o.getToLane().getEdge().getFunction() == "internal"]
+                    v_id = nxt[0].getToLane().getID() if nxt else ""
+                node = c.getJunction()
+                nid = node.getID()
+                if nid not in jidx_cache:
+                    jidx_cache[nid] = _junction_indices(node)
+                jx = jidx_cache[nid].get((lane.getID(), to.getID()), -1)
+                tls = c.getTLSID()
+                sig = int(tls_off[tls] + c.getTLLinkIndex()) if tls and c.getTLLinkIndex() >= 0 \
+                    and tls in tls_off else -1
+                links.append((lane_index[lane.getID()], lane_index[to.getID()],
+                              edge_code[to.getEdge().getID()],
+                              float(sum(v.getLength() for v in via)),
+                              float(min((v.getSpeed() for v in via), default=np.inf)),
+                              sig, ord(c.getState()[:1] or "M"), nid, jx,
+                              [lane_index[v.getID()] for v in via if v.getID() in lane_index]))
+    links.sort(key=lambda x: x[0])  # stable: a lane's links keep the network's order
+    k_n = len(links)
+    from_lane = np.array([x[0] for x in links], np.int64)
+    lane_link0 = np.searchsorted(from_lane, np.arange(n_lanes + 1)).astype(np.int64)
+    # foes: link k yields to link j of the same junction where k's response bit j is set
+    by_junction: dict[tuple[str, int], int] = {(x[7], x[8]): k for k, x in enumerate(links)
+                                              if x[8] >= 0}
+    foe_lists = []
+    for x in links:
+        r = resp.get(x[7], {}).get(x[8], "")
+        js = [by_junction[(x[7], b)] for b in range(len(r)) if r[len(r) - 1 - b] == "1"
+              and (x[7], b) in by_junction]
+        foe_lists.append(js)
+    foe0 = np.concatenate([[0], np.cumsum([len(f) for f in foe_lists])]).astype(np.int64)
+    foes = np.array([j for f in foe_lists for j in f], np.int64)
+    int_link = np.full(n_lanes, -1, np.int64)
+    int_rest = np.zeros(n_lanes)
+    int_to_lane = np.full(n_lanes, -1, np.int64)
+    for k, x in enumerate(links):
+        rest = 0.0
+        for q in reversed(x[9]):  # the chain's junction lanes, last first
+            if int_link[q] < 0:
+                int_link[q] = k
+                int_rest[q] = rest
+                int_to_lane[q] = x[1]
+            rest += float(lane_length[q])
+    n_edges = int(lane_edge.max()) + 1 if lane_edge.size else 0
+    edge_lane0 = np.searchsorted(lane_edge, np.arange(n_edges + 1)).astype(np.int64)
+    if not np.all(np.diff(lane_edge) >= 0):
+        raise ValueError("lanes of an edge are not contiguous in the lane table")
+    states = np.array([x[6] for x in links], np.uint8)
+    yields = {ord(c) for c in YIELD_STATES}
+    static_yield = any(int(s) in yields for s, x in zip(states, links) if x[5] < 0)
+    # lane ends: a lane of an edge without a link to a successor that another lane of it has
+    ends = False
+    for e in net.getEdges(withInternal=False):
+        lanes = [ln for ln in e.getLanes() if ln.getID() in lane_index and ln.allows("passenger")]
+        if len(lanes) < 2:
+            continue
+        reach = [{lane_edge[lane_index[c.getToLane().getID()]] for c in ln.getOutgoing()
+                  if c.getToLane().getID() in lane_index} for ln in lanes]
+        union = set().union(*reach)
+        if any(r != union for r in reach):
+            ends = True
+            break
+    speeds = lane_speed[drive]
+    via_speeds = [x[4] for x in links if np.isfinite(x[4])]
+    all_speeds = np.concatenate([speeds, np.asarray(via_speeds, float)])
+    limits = bool(all_speeds.size) and bool(np.any(all_speeds != all_speeds.max()))
+    return RoadTable(
+        lane_link0=lane_link0,
+        link_to_lane=np.array([x[1] for x in links], np.int64),
+        link_to_edge=np.array([x[2] for x in links], np.int64),
+        link_via_len=np.array([x[3] for x in links], float),
+        link_via_speed=np.array([x[4] for x in links], float),
+        link_sig_pos=np.array([x[5] for x in links], np.int64),
+        link_state=states if k_n else np.zeros(0, np.uint8),
+        foe0=foe0, foes=foes, int_link=int_link, int_rest=int_rest, int_to_lane=int_to_lane,
+        edge_lane0=edge_lane0, tls_ids=tls_ids, tls_len=tuple(int(x) for x in tls_len),
+        has_yield=static_yield, has_lane_ends=ends, has_limits=limits)
+
+
+
+class RoadPerception:
+    """Per-row road state and the per-step call of :func:`cosim.sumo_bridge._road.road_step`.
+
+    Owned by the engine in dil mode on networks where it acts (:attr:`RoadTable.acts`); the
+    bridge tells it every route it gives a vehicle (:meth:`set_route`).
+    """
+
+    def __init__(self, bridge, table: RoadTable, *, ref_limit: float, reaction_time: float,
+                 dilemma_decel: float, yield_timegap: float, yield_accel: float,
+                 limit_decel_factor: float, lane_end_margin: float, stop_speed: float,
+                 v0_base: np.ndarray, beta: np.ndarray, v0_out: np.ndarray):
+        n = bridge.n
+        self.bridge = bridge
+        self.table = table
+        self._edge_code = bridge.edge_code
+        self.capacity = 2 * bridge.route_edges + 4
+        self.route = np.full((n, self.capacity), -1, np.int64)
+        self.rlen = np.zeros(n, np.int64)
+        self.ri = np.full((_r.N_RI, n), -1, np.int64)
+        self.ri[_r.RI_IDX] = 0
+        self.ri[_r.RI_FLAGS] = 0
+        self.rf = np.full((_r.N_RF, n), -np.inf)
+        k = table.link_to_lane.size
+        self._arr = np.full((4, k), np.inf)
+        self._occ = np.zeros(k, bool)
+        self.par = np.zeros(_r.N_Q)
+        self.par[_r.Q_REF] = ref_limit
+        self.par[_r.Q_TR] = reaction_time
+        self.par[_r.Q_DILEMMA] = dilemma_decel
+        self.par[_r.Q_GAP] = yield_timegap
+        self.par[_r.Q_ACC] = yield_accel
+        self.par[_r.Q_LIMIT] = limit_decel_factor
+        self.par[_r.Q_MARGIN] = lane_end_margin
+        self.par[_r.Q_LOOKAHEAD] = bridge.lookahead
+        self.par[_r.Q_STOP_V] = stop_speed
+        self.v0_base = np.array(v0_base, float)
+        self.beta = beta  # the driver model's rows (views)
+        self.v0_out = v0_out
+        self.sig = np.zeros(sum(table.tls_len), np.uint8)
+        self.gap = np.full(n, np.inf)  # the driver's view: leader or obstacle
+        self.leader_speed = np.full(n, np.nan)
+        self.present = np.zeros(n, bool)
+        self._get_state = None
+        bridge.road = self
+        for row, edges in bridge._routes.items():
+            self.set_route(row, edges)
+
+    def set_route(self, row: int, edges: list[str], extension: bool = False) -> None:
+        """The route SUMO drives ``row`` along from now (its current edge first);
+        ``extension``: the same vehicle's route extended (its decisions are kept)."""
+        codes = [self._edge_code[e] for e in edges][: self.capacity]
+        self.route[row, : len(codes)] = codes
+        self.route[row, len(codes):] = -1
+        self.rlen[row] = len(codes)
+        self.ri[_r.RI_IDX, row] = 0
+        if not extension:
+            for q in (_r.RI_DEC, _r.RI_COMMIT, _r.RI_STOPPED, _r.RI_LAST, _r.RI_END):
+                self.ri[q, row] = -1
+            self.ri[_r.RI_GO, row] = 0
+            self.ri[_r.RI_FLAGS, row] = 0
+
+    def read_signals(self) -> np.ndarray:
+        """The traffic lights' current states into :attr:`sig` (one call per light)."""
+        if not self.table.tls_ids:
+            return self.sig
+        if self._get_state is None:
+            api = self.bridge.api
+            raw = getattr(getattr(api, "_libsumo", None), "trafficlight_getRedYellowGreenState",
+                          None)
+            self._get_state = raw if raw is not None else api.trafficlight.getRedYellowGreenState
+        get = self._get_state
+        s = "".join([get(t).ljust(m, "O")[:m] for t, m in
+                     zip(self.table.tls_ids, self.table.tls_len)])
+        self.sig[:] = np.frombuffer(s.encode("ascii"), np.uint8)
+        return self.sig
+
+    def kernel_args(self) -> tuple:
+        """Arguments of road_step after the fleet's (t ... veh_length) block."""
+        T = self.table
+        b = self.bridge
+        return (self.beta, self.v0_base, self.v0_out, self.route, self.rlen, self.ri, self.rf,
+                b.lanes.internal, b.lanes.length, b.lanes.speed, b._lane_edge, T.edge_lane0,
+                T.lane_link0, T.link_to_lane, T.link_to_edge, T.link_via_len, T.link_via_speed,
+                T.link_sig_pos, T.link_state, T.foe0, T.foes, T.int_link, T.int_rest,
+                T.int_to_lane, self.sig, self._arr, self._occ, self.par, self.gap,
+                self.leader_speed, self.present)
+
+    def step(self, t: float, speed: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """The driver's view (gap, leader speed, present) with the road's obstacles, and v0
+        written into the driver model's row (the staged path; the fused one calls the kernel
+        inside :func:`cosim.engine_kernel.dil_step_road`)."""
+        st = self.bridge.state
+        self.read_signals()
+        _r.road_step(t, st.active, st.wrecked, st.lane, st.pos, speed, st.gap, st.leader_speed,
+                     st.leader, self.bridge._length, *self.kernel_args())
+        return self.gap, self.leader_speed, self.present
+
+    @property
+    def ran_red(self) -> np.ndarray:
+        """s, per row: when it last entered a junction on red (-inf: never)."""
+        return self.rf[_r.RF_RED_T]
+
+    @property
+    def failed_yield(self) -> np.ndarray:
+        """s, per row: when it last entered a yield link while a foe was due (-inf: never)."""
+        return self.rf[_r.RF_YIELD_T]
