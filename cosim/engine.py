@@ -153,6 +153,10 @@ class Engine:
         if scenario.mode == "dil":
             self._init_dil()
         self._init_observers()
+        if scenario.fcw.counterfactual:  # counterfactual warning outcomes (issue 18)
+            from cosim.fcw.counterfactual import Counterfactuals
+
+            self._cf = Counterfactuals(self)
 
     def _init_observers(self) -> None:
         """Radio, FCW and metrics: they observe both modes alike."""
@@ -582,7 +586,7 @@ class Engine:
                                        st.active if self._wrecks_send else on)
         if k % self._fcw_every:
             return
-        if self._fcw_fused is not None and self.fused:
+        if self._fcw_fused is not None and self.fused and self._cf_suppress is None:
             return self._fcw_step_fused(k, v, a, on, thw, ttc_true)
         hosts = np.flatnonzero(on & (st.leader >= 0))
         if not self.fcw_on:  # radio only: score the tracks once a second
@@ -609,7 +613,10 @@ class Engine:
         new = self.episodes.update(self.t, held)
         if self._alert_drivers:
             # a new warning alerts its driver (with fcw.realert: every alert cycle does)
-            self.driver.alert(alert if self._realert else new, self.t)
+            told = alert if self._realert else new
+            if self._cf_suppress is not None:  # a counterfactual branch: not this host
+                told = told & ~self._cf_suppress
+            self.driver.alert(told, self.t)
         if k % (10 * self._fcw_every) == 0:  # tracking error sampled once a second
             self.radio.record_tracking_error(self.t, hosts, targets, st.x[targets],
                                              st.y[targets], v[targets], est=est)
@@ -738,6 +745,8 @@ class Engine:
         collisions = attribute_collisions(raw, sc.attribution)
         self.warnings.close(self.t)
         warnings = self.warnings.frame()
+        if self._cf is not None:  # the counterfactual outcomes' columns (issue 18)
+            warnings = self._cf.columns(warnings, collisions)
         vehicles = self.pop.frame()
         vehicles.insert(1, "sumo_id", [f"d{i}" for i in range(self.pop.n)])
         vehicles["distance"] = self.bridge.state.odometer
@@ -784,6 +793,8 @@ class Engine:
             summary["radio"] = self.radio.metrics()
         if self.smooth is not None:
             summary["kinematics"] = self.smooth.to_dict()
+        if self._cf is not None:
+            summary["counterfactual"] = self._cf.summary(warnings)
         interrupted = isinstance(error, KeyboardInterrupt | _stop.Interrupted)
         meta = self._metadata(wall, complete=error is None,
                               status="complete" if error is None else
@@ -834,7 +845,8 @@ class Engine:
 
     # ------------------------------------------------------------------ snapshots (issue 18)
     _snapshot_exclude = ("env", "_rundir", "_work", "out_dir", "overwrite", "progress",
-                         "_sumo_dir", "_cf", "_step_hook", "_snap_seq", "_session_tmp")
+                         "_sumo_dir", "_cf", "_cf_suppress", "_step_hook", "_snap_seq",
+                         "_session_tmp")
     """Not part of a snapshot: the SimPy environment (restarted from plain state), where the
     run writes, and the snapshot / counterfactual machinery itself."""
 
@@ -842,6 +854,7 @@ class Engine:
         self._scripted: list[list] = []  # scripted distractions: [row, time, duration, fired]
         self._sumo_dir: Path | None = None
         self._cf = None  # the counterfactual warning outcomes (cosim.fcw.counterfactual)
+        self._cf_suppress: np.ndarray | None = None  # (n,) bool: hosts not alerted (branch)
         self._step_hook = None  # called after every step with its index (checkpoints)
         self._snap_seq = 0
         self._session_tmp = None

@@ -36,6 +36,7 @@ from typing import Any
 import numpy as np
 
 _IMMUTABLE = (int, float, complex, str, bytes, bool, type(None), np.generic, range, frozenset)
+_PLAIN = frozenset((int, float, str, bool, type(None)))
 _KEEP_TYPES = (types.FunctionType, types.BuiltinFunctionType, types.MethodType,
                types.ModuleType, type, types.BuiltinMethodType, np.ufunc)
 
@@ -105,6 +106,8 @@ class _Capture:
         if isinstance(obj, np.random.BitGenerator):
             return ("bitgen", type(obj), copy.deepcopy(obj.state))
         if isinstance(obj, list):
+            if all(type(x) in _PLAIN for x in obj):  # e.g. a route's edge ids: no walk
+                return ("vlist", list(obj))
             return ("list", [self.node(x, f"{path}[{i}]") for i, x in enumerate(obj)])
         if isinstance(obj, dict):
             for k in obj:
@@ -191,6 +194,10 @@ class _Restore:
                     for i, e in enumerate(elems)]
             target[:] = vals
             return target
+        if kind == "vlist":
+            target = cur if free and type(cur) is list else []
+            target[:] = node[1]
+            return self._claim(target, path)
         if kind == "dict":
             items = node[1]
             target = cur if free and type(cur) is dict else {}

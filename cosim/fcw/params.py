@@ -263,6 +263,10 @@ class FcwParams:
     """False: shadow mode. Warnings are computed, logged and classified, but the drivers are not
     alerted (how production FCW systems are evaluated in naturalistic driving studies; it also
     separates the FCW's computing cost from its effect on the traffic)"""
+    counterfactual: bool = False
+    """True: every warning also gets its counterfactual outcome (prevented / unavoidable /
+    unneeded / induced: the host's window run again from a snapshot without its alert,
+    cosim.fcw.counterfactual; ``--counterfactual``). Costs a branch per warning (issue 18)"""
     camp: CampParams = field(default_factory=CampParams)
     camp_alt: CampAltParams = field(default_factory=CampAltParams)
     nhtsa: NhtsaLevelsParams = field(default_factory=NhtsaLevelsParams)

@@ -1,0 +1,134 @@
+"""Counterfactual warning outcomes on the real SUMO (issue 18): the two-car FCW scenario of
+tests/sumo/test_dil.py and a scripted three-car case.
+
+Each branch is checked against an independent run of the world without the warning: the same
+scenario in shadow mode (``fcw.driver_response = false``: the warnings are computed but nobody is
+alerted), which for a scripted leader is exactly the branch's world."""
+
+import math
+
+import numpy as np
+import pandas as pd
+import pytest
+
+from cosim.config import ConfigError
+from cosim.engine import Engine
+from cosim.scenario import scenario_from_dict
+
+pytestmark = pytest.mark.sumo
+
+T_BRAKE = 20.0
+
+
+def lead_speed(t):
+    return 15.0 if t < T_BRAKE else max(0.0, 15.0 - 7.0 * (t - T_BRAKE))
+
+
+def two_cars(distracted: bool, counterfactual=True, response=True):
+    """Follower (row 0) 55 m behind a scripted leader (row 1) that brakes hard at 20 s; the
+    follower looks away from 19.5 s for 6 s when ``distracted``."""
+    sc = scenario_from_dict({
+        "mode": "dil", "duration": 32.0, "fleet": {"vehicles": 2},
+        "fcw": {"algorithm": "nhtsa-early", "counterfactual": counterfactual,
+                "driver_response": response},
+        "network": {"lane_change": False}, "population": {"exact_counts": [0, 2, 0]},
+        "driver": {"distracted_fraction": 0.0, "perception_noise": False},
+        "radio": {"per": 0.0}})
+    e = Engine(sc, progress=False, placement=[("e0_0", 100.0, 15.0), ("e0_0", 160.0, 15.0)])
+    e.script(1, lead_speed)
+    if distracted:
+        e.schedule_distraction(0, 19.5, 6.0)
+    return e.run()
+
+
+def test_a_warning_to_a_distracted_follower_is_prevented():
+    res = two_cars(distracted=True)
+    assert len(res.collisions) == 0
+    w = res.warnings.iloc[0]
+    assert w["cf_outcome"] == "prevented"
+    assert bool(w["cf_crash_without"]) and not bool(w["cf_crash_with"])
+    # without the warning: the crash of the world where nobody is alerted, to the bit
+    shadow = two_cars(distracted=True, counterfactual=False, response=False)
+    assert len(shadow.collisions) == 1 and shadow.collisions["collider"].iloc[0] == 0
+    assert w["cf_crash_time_without"] == shadow.collisions["time"].iloc[0]
+    assert res.summary["counterfactual"]["outcomes"]["prevented"] == 1
+    # the branch leaves the run as it was: the same outputs as without counterfactuals
+    plain = two_cars(distracted=True, counterfactual=False)
+    pd.testing.assert_frame_equal(plain.warnings, res.warnings[plain.warnings.columns],
+                                  check_exact=True)
+    pd.testing.assert_frame_equal(plain.collisions, res.collisions, check_exact=True)
+
+
+def test_a_warning_to_an_attentive_follower_who_brakes_anyway_is_unneeded():
+    res = two_cars(distracted=False)
+    assert len(res.collisions) == 0
+    w = res.warnings.iloc[0]
+    assert w["cf_outcome"] == "unneeded"
+    assert not bool(w["cf_crash_without"]) and math.isnan(w["cf_crash_time_without"])
+    shadow = two_cars(distracted=False, counterfactual=False, response=False)
+    assert len(shadow.collisions) == 0
+    sw = shadow.warnings.iloc[0]
+    assert sw["time"] == w["time"]
+    # the minimum true TTC over the window without the warning is the shadow run's
+    assert w["cf_min_ttc_without"] == sw["min_ttc_true"]
+    assert w["cf_branch_steps"] == 60  # the whole 6 s window
+
+
+def three_cars(counterfactual=True, response=True):
+    """Host (row 0) behind a scripted leader (row 1) that slows from 15 to 12 m/s at 7 m/s^2 at
+    20 s; a scripted follower (row 2) closes up behind the host and brakes at only 2 m/s^2 from
+    21 s: enough for the host's own gentle response, not for the host's full alert braking."""
+    def lead(t):
+        return 15.0 if t < 20.0 else max(12.0, 15.0 - 7.0 * (t - 20.0))
+
+    def follow(t):
+        if t < 15.0:
+            return 17.0
+        return 15.0 if t < 21.0 else max(12.0, 15.0 - 2.0 * (t - 21.0))
+
+    sc = scenario_from_dict({
+        "mode": "dil", "duration": 34.0, "fleet": {"vehicles": 3},
+        "fcw": {"algorithm": "nhtsa-early", "counterfactual": counterfactual,
+                "driver_response": response},
+        "network": {"lane_change": False}, "population": {"exact_counts": [0, 3, 0]},
+        "driver": {"distracted_fraction": 0.0, "perception_noise": False,
+                   "alert_response": "full"},
+        "radio": {"per": 0.0}})
+    e = Engine(sc, progress=False, placement=[("e0_0", 200.0, 15.0), ("e0_0", 260.0, 15.0),
+                                              ("e0_0", 155.5, 15.0)])
+    e.script(1, lead)
+    e.script(2, follow)
+    return e.run()
+
+
+def test_the_hosts_alert_braking_that_makes_its_follower_crash_is_recorded():
+    res = three_cars()
+    c = res.collisions
+    assert len(c) == 1 and (c["collider"].iloc[0], c["victim"].iloc[0]) == (2, 0)
+    w = res.warnings.set_index("host")
+    host = w.loc[0]
+    assert host["cf_followers"] >= 1
+    assert host["cf_follower_crashes_caused"] == 1
+    # the host itself ran into nothing either way: its own outcome is unneeded
+    assert host["cf_outcome"] == "unneeded"
+    assert res.summary["counterfactual"]["follower_crashes_caused"] == 1
+    # without the host's alert nobody crashes
+    assert len(three_cars(counterfactual=False, response=False).collisions) == 0
+
+
+def test_counterfactual_needs_an_fcw_algorithm_in_dil():
+    base = {"duration": 1.0, "fleet": {"vehicles": 2}, "population": {"exact_counts": [0, 2, 0]}}
+    with pytest.raises(ConfigError, match="fcw.counterfactual"):
+        Engine(scenario_from_dict({**base, "mode": "dil",
+                                   "fcw": {"algorithm": "none", "counterfactual": True}}))
+    with pytest.raises(ConfigError, match="fcw.counterfactual"):
+        Engine(scenario_from_dict({**base, "mode": "cfm",
+                                   "fcw": {"algorithm": "camp", "counterfactual": True}}))
+
+
+def test_shadow_mode_has_no_branches():
+    res = two_cars(distracted=True, response=False)
+    w = res.warnings.iloc[0]
+    assert w["cf_outcome"] == "unavoidable"  # the warning changes nothing: it crashes anyway
+    assert res.summary["counterfactual"]["branches"] == 0
+    assert np.all(res.warnings["cf_branch_steps"] == 0)
