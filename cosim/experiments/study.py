@@ -89,7 +89,9 @@ def study_specs(base: Scenario, seeds: Sequence[int], out_dir: str | Path,
 def _with_algorithm(fcw_params, name: str):
     import dataclasses
 
-    return dataclasses.replace(fcw_params, algorithm=name)
+    # counterfactual outcomes need a warning: the no-FCW run has none (issue 18)
+    return dataclasses.replace(fcw_params, algorithm=name,
+                               counterfactual=fcw_params.counterfactual and name != "none")
 
 
 # ---------------------------------------------------------------------- per run
@@ -146,6 +148,8 @@ def load_study(records: Sequence[RunRecord]) -> StudyData:
         for cls, row in table.iterrows():
             for m in METRICS:
                 rows.append((r.config, r.seed, str(cls), m, float(row[m])))
+        if len(d.warnings) and "cf_outcome" in d.warnings:
+            rows += [(r.config, r.seed, *x) for x in counterfactual_rows(d.warnings)]
         if len(d.warnings):
             w = d.warnings.copy()
             w["config"] = r.config
@@ -185,6 +189,130 @@ def aggregate(per_run: pd.DataFrame, level: float = 0.95) -> pd.DataFrame:
         out.append((a, c, m, *mean_ci(g["value"].to_numpy(), level)))
     df = pd.DataFrame(out, columns=cols)
     return df
+
+
+# ---------------------------------------------------------------------- counterfactuals
+CF_CLASSES = ("prevented", "unavoidable", "unneeded", "induced", "censored")
+CF_METRICS = (*(f"cf_{c}" for c in CF_CLASSES), "cf_follower_caused",
+              *(f"cf_{c}_rate" for c in ("prevented", "unavoidable", "unneeded", "induced")))
+"""per run, class and total: counts of each counterfactual outcome (cosim.fcw.counterfactual),
+the followers' crashes the warnings caused, and each outcome's share of the decided (not
+censored) warnings (NaN without any)"""
+
+
+def counterfactual_rows(warnings: pd.DataFrame) -> list[tuple[str, str, float]]:
+    """(class, metric, value) rows of :data:`CF_METRICS` for one run's warnings."""
+    out = []
+    cls = warnings["cls"].astype(str)
+    for c in (*CLASSES, "total"):
+        w = warnings if c == "total" else warnings[cls == c]
+        o = w["cf_outcome"].astype(str)
+        counts = {k: int((o == k).sum()) for k in CF_CLASSES}
+        decided = len(w) - counts["censored"]
+        for k in CF_CLASSES:
+            out.append((c, f"cf_{k}", float(counts[k])))
+        out.append((c, "cf_follower_caused", float(w["cf_follower_crashes_caused"].sum())))
+        for k in ("prevented", "unavoidable", "unneeded", "induced"):
+            out.append((c, f"cf_{k}_rate", counts[k] / decided if decided else math.nan))
+    return out
+
+
+def counterfactual_markdown(agg: pd.DataFrame, algorithms: Sequence[str]) -> str:
+    """Counts of each counterfactual outcome per class (mean ± 95 % CI over seeds), beside
+    the near-crash proxy's positive ratio; empty when no run has counterfactuals."""
+    if agg.empty or not agg["metric"].isin(CF_METRICS).any():
+        return ""
+    show = [*((f"cf_{c}", c) for c in CF_CLASSES), ("cf_follower_caused", "follower crashes"),
+            ("cf_prevented_rate", "prevented share"), ("ratio", "proxy positive ratio")]
+    lines = ["Per warning, with the warning vs. the same window run again from a snapshot "
+             "without it (docs/counterfactual.md): prevented = the host crashes only without "
+             "it, unavoidable = both ways, unneeded = neither, induced = only with it; "
+             "follower crashes = its followers' crashes that happen only with it. Mean ± 95 % "
+             "confidence half-width over seeds.", ""]
+    for a in algorithms:
+        sub = agg[agg["algorithm"] == a]
+        if sub.empty or not sub["metric"].isin(CF_METRICS).any():
+            continue
+        lines += [f"### FCW: {a}", "", "| class | " + " | ".join(h for _, h in show) + " |",
+                  "|---|" + "---|" * len(show)]
+        for cls in (*CLASSES, "total"):
+            cells = []
+            for m, _ in show:
+                r = sub[(sub["class"] == cls) & (sub["metric"] == m)]
+                cells.append("-" if r.empty else _pm(*r[["mean", "ci_low", "ci_high"]].iloc[0],
+                                                     digits=2))
+            lines.append(f"| {cls} | " + " | ".join(cells) + " |")
+        lines.append("")
+    return "\n".join(lines)
+
+
+# ---------------------------------------------------------------------- paired effects
+def paired_effects(per_run: pd.DataFrame, baseline: str = "none",
+                   level: float = 0.95) -> pd.DataFrame:
+    """Crashes avoided per algorithm and class as the paired difference over seeds.
+
+    The runs of one seed share their population and random streams, so for every seed s with
+    both runs, d_s = collisions(baseline, s) - collisions(algorithm, s); the table gives the
+    mean of d over seeds with its Student-t interval on the differences (a paired t interval:
+    the seed-to-seed variation common to both runs cancels). Beside it, when the runs have
+    counterfactual outcomes, the warnings' own account of the same quantity per seed,
+    prevented - induced (crashes the warnings removed minus those they made), and the
+    followers' crashes they caused, with their intervals.
+    """
+    cols = ["algorithm", "class", "n", "avoided_mean", "avoided_ci_low", "avoided_ci_high",
+            "baseline_mean", "cf_net_prevented_mean", "cf_net_prevented_ci_low",
+            "cf_net_prevented_ci_high", "cf_follower_caused_mean"]
+    if per_run.empty or baseline not in set(per_run["algorithm"]):
+        return pd.DataFrame(columns=cols)
+    wide = per_run.pivot_table(index=["algorithm", "class", "seed"], columns="metric",
+                               values="value", sort=False)
+    base = wide.loc[baseline]
+    out = []
+    for a in dict.fromkeys(per_run["algorithm"]):
+        if a == baseline:
+            continue
+        sub = wide.loc[a]
+        for c in (*CLASSES, "total"):
+            if c not in sub.index.get_level_values(0) or c not in base.index.get_level_values(0):
+                continue
+            x, b = sub.loc[c], base.loc[c]
+            seeds = x.index.intersection(b.index)
+            d = (b.loc[seeds, "collisions"] - x.loc[seeds, "collisions"]).to_numpy(float)
+            n, m, _, lo, hi = mean_ci(d, level)
+            row = [a, c, n, m, lo, hi, float(b.loc[seeds, "collisions"].mean()) if n else math.nan]
+            if "cf_prevented" in x:
+                net = (x.loc[seeds, "cf_prevented"] - x.loc[seeds, "cf_induced"]).to_numpy(float)
+                _, nm, _, nlo, nhi = mean_ci(net, level)
+                row += [nm, nlo, nhi, float(x.loc[seeds, "cf_follower_caused"].mean())]
+            else:
+                row += [math.nan] * 4
+            out.append(row)
+    return pd.DataFrame(out, columns=cols)
+
+
+def paired_markdown(paired: pd.DataFrame, baseline: str = "none") -> str:
+    if paired.empty:
+        return ""
+    cf = paired["cf_net_prevented_mean"].notna().any()
+    head = ["algorithm", "class", "seeds", f"crashes without FCW ({baseline})",
+            "avoided (paired)"] + (["warnings: prevented - induced", "follower crashes caused"]
+                                   if cf else [])
+    lines = [f"Crashes avoided = collisions({baseline}) - collisions(algorithm), the paired "
+             "difference over the seeds (same population and random streams in both runs of a "
+             "seed), mean ± 95 % t half-width of the differences."
+             + (" Beside it the counterfactual account of the warnings of the same runs."
+                if cf else ""), "",
+             "| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
+    for _, r in paired.iterrows():
+        cells = [r["algorithm"], r["class"], str(int(r["n"])), f"{r['baseline_mean']:.2f}",
+                 _pm(r["avoided_mean"], r["avoided_ci_low"], r["avoided_ci_high"])]
+        if cf:
+            cells += [_pm(r["cf_net_prevented_mean"], r["cf_net_prevented_ci_low"],
+                          r["cf_net_prevented_ci_high"]),
+                      "-" if not np.isfinite(r["cf_follower_caused_mean"])
+                      else f"{r['cf_follower_caused_mean']:.2f}"]
+        lines.append("| " + " | ".join(cells) + " |")
+    return "\n".join(lines)
 
 
 # ---------------------------------------------------------------------- tables
@@ -257,8 +385,8 @@ def write_tables(data: StudyData, agg: pd.DataFrame, out: Path) -> dict[str, Pat
                            values=["mean", "ci_low", "ci_high"], sort=False) if len(agg) else agg
     if len(agg):
         wide.columns = [f"{m}_{s}" for s, m in wide.columns]
-        wide = wide[[f"{m}_{s}" for m in METRICS for s in ("mean", "ci_low", "ci_high")
-                     if f"{m}_{s}" in wide.columns]]
+        wide = wide[[f"{m}_{s}" for m in (*METRICS, *CF_METRICS)
+                     for s in ("mean", "ci_low", "ci_high") if f"{m}_{s}" in wide.columns]]
     put("study.csv", df=wide, index=bool(len(agg)))
     put("study.md", text=study_markdown(agg, data.algorithms, len(data.seeds)) + "\n")
     causes = cause_table(agg)
@@ -269,6 +397,14 @@ def write_tables(data: StudyData, agg: pd.DataFrame, out: Path) -> dict[str, Pat
     put("warning_stats.md", text=(markdown_table(ws, index=True) if len(ws)
                                   else "no warnings in these runs") + "\n")
     put("runs.csv", df=records_frame(data.records))
+    # issue 18: paired effect sizes, counterfactual outcomes (when the runs have them)
+    paired = paired_effects(data.per_run)
+    if len(paired):
+        put("paired.csv", df=paired)
+        put("paired.md", text=paired_markdown(paired) + "\n")
+    cf_text = counterfactual_markdown(agg, data.algorithms)
+    if cf_text:
+        put("counterfactual.md", text=cf_text + "\n")
     return files
 
 

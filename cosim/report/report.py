@@ -136,6 +136,10 @@ def study_report(out: Path, base, data, tables: dict[str, Path], figures: dict[s
                 + fail_text),
         Section("Collisions and warnings by class", read("study.md")),
         Section("Collision causes", read("causes.md"), [figures["collision_causes.png"]]),
+        *([Section("Crashes avoided, paired over seeds", read("paired.md"))]
+          if read("paired.md") else []),
+        *([Section("Counterfactual warning outcomes", read("counterfactual.md"))]
+          if read("counterfactual.md") else []),
         Section("TTC and time headway at warning", read("warning_stats.md"),
                 [figures["ttc_at_warning_ecdf.png"], figures["thw_at_warning_ecdf.png"]]),
         Section("Time-headway count density per class", "", [figures["headway_density.png"]]),
