@@ -36,6 +36,7 @@ from cosim.config import ConfigError, check, check_range, from_dict, to_dict
 from cosim.driver.params import DriverParams
 from cosim.driver.population import PopulationParams
 from cosim.dynamics.params import VehicleParams
+from cosim.fcw import registry as fcw_registry
 from cosim.fcw.params import FcwParams
 from cosim.metrics.collisions import AttributionParams
 from cosim.network.params import RadioParams
@@ -79,6 +80,8 @@ class CfmParams:
     """
 
     model: Literal["idm", "krauss"] = "idm"
+    """SUMO's car-following model in cfm mode: "idm" (each driver's own IDM parameters) or
+    "krauss" (SUMO's default, with the same accel, decel, tau and minGap)"""
     sigma: float = 0.5
     """Krauss driver imperfection in [0, 1] (SUMO's default 0.5): each step a random slowdown
     of up to sigma x accel x dt"""
@@ -150,10 +153,16 @@ class OutputParams:
     """s: the distributions (time headway, TTC, acceleration and jerk) start after this warm-up;
     the fleet starts from rest all at once and its start-up transient dominates the jerk of
     short runs (about 60-120 s on the ring). Collisions and warnings are counted from t = 0"""
+    checkpoint_every: float = 0.0
+    """s (simulated): a run with an output directory DIR writes a snapshot of the whole
+    co-simulation this often, atomically, to ``.DIR.checkpoint`` beside it; ``cosim run
+    --resume DIR`` continues a run that was killed from there and ends with the same outputs
+    (issue 18). 0: no checkpoints"""
 
     def __post_init__(self) -> None:
         check_range("headway_every", self.headway_every, 0.01, 3600.0)
         check_range("warmup", self.warmup, 0.0, 1.0e7)
+        check_range("checkpoint_every", self.checkpoint_every, 0.0, 1.0e7)
 
 
 @dataclass(frozen=True)
@@ -161,12 +170,17 @@ class Scenario:
     """One run of cosim. Times in s."""
 
     name: str = "paper-study"
+    """the scenario's name (in the summary table's title and metadata.json)"""
     seed: int = 1
+    """random seed of SUMO and of every cosim random stream (one generator per concern, spawned
+    from it: population, routes, aftermath, driver, radio, fcw, misc, perception)"""
     duration: float = 5400.0
     """s, MODEL.md section 2: 90 simulated minutes"""
     step_length: float = 0.1
     """s, SUMO step and driver/dynamics update"""
     mode: Literal["dil", "cfm"] = "dil"
+    """"dil": driver in the loop (cosim's driver and vehicle dynamics set every speed); "cfm":
+    pure car-following, SUMO's own model moves every vehicle (the baseline)"""
     network: NetworkParams = field(default_factory=NetworkParams)
     cfm: CfmParams = field(default_factory=CfmParams)
     fleet: FleetParams = field(default_factory=FleetParams)
@@ -336,8 +350,15 @@ def scenario_from_dict(data: dict[str, Any], base_dir: str | Path = "") -> Scena
         data["population_file"] = str(pf.resolve())
     sc = from_dict(Scenario, data)
     sc = dataclasses.replace(sc, base_dir=str(base_dir))
+    validate_fcw(sc)
     validate_network(sc)
     return sc
+
+
+def validate_fcw(scenario: Scenario) -> None:
+    """The FCW algorithm is registered (the built-ins and what plugins loaded so far register):
+    ConfigError on ``fcw.algorithm`` with the registered names."""
+    fcw_registry.check_name(scenario.fcw.algorithm, "fcw.algorithm")
 
 
 def read_toml(path: str | Path) -> dict[str, Any]:

@@ -4,7 +4,7 @@ import json
 
 import pytest
 
-from cosim.cli import main
+from cosim.cli.app import main
 from cosim.fcw import registry
 
 

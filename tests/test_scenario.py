@@ -5,7 +5,7 @@ import sys
 
 import pytest
 
-from cosim.cli import main
+from cosim.cli.app import main
 from cosim.config import ConfigError
 from cosim.scenario import dump_scenario, load_scenario, scenario_from_dict
 

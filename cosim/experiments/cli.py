@@ -1,4 +1,4 @@
-"""``cosim study``, ``cosim compare``, ``cosim sweep``: sub-commands for :mod:`cosim.cli`.
+"""``cosim study``, ``cosim compare``, ``cosim sweep``: sub-commands for :mod:`cosim.cli.app`.
 
 :func:`add_parsers` registers them on the main parser's sub-parsers; each sets ``func`` to a
 function of the parsed arguments returning the exit code: 0 when every run finished, 3 when
@@ -15,21 +15,10 @@ from __future__ import annotations
 import argparse
 import sys
 
+from cosim.cli.options import EXIT_INCOMPLETE, EXIT_OK, add_scenario_options, overrides_from_args
 from cosim.config import ConfigError
 
-EXIT_OK = 0
-EXIT_SOME_FAILED = 3
-
-
-def _scenario_options(p: argparse.ArgumentParser, mode: bool = True) -> None:
-    p.add_argument("scenario", nargs="?", help="scenario TOML (default: the paper's study)")
-    if mode:
-        p.add_argument("--mode", choices=["dil", "cfm"], help="driver in the loop or SUMO's IDM")
-    p.add_argument("--duration", type=float, help="simulated seconds per run")
-    p.add_argument("--vehicles", type=int, help="fleet size")
-    p.add_argument("--net", help="a SUMO .net.xml (or a shipped network name)")
-    p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
-                   help="any scenario field, e.g. --set radio.per=0.5 (TOML value syntax)")
+EXIT_SOME_FAILED = EXIT_INCOMPLETE
 
 
 def _cluster_options(p: argparse.ArgumentParser) -> None:
@@ -39,12 +28,6 @@ def _cluster_options(p: argparse.ArgumentParser) -> None:
     p.add_argument("--workers", type=int, help="local worker processes (default: one per core)")
     p.add_argument("--force", action="store_true", help="run finished runs again")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
-
-
-def _overrides(args: argparse.Namespace) -> dict:
-    from cosim.cli import overrides_from_args
-
-    return overrides_from_args(args)
 
 
 def _positive(name: str, value: int | None) -> None:
@@ -99,7 +82,7 @@ def cmd_study(args: argparse.Namespace) -> int:
     algos = (tuple(a.strip() for a in args.algorithms.split(",") if a.strip())
              if args.algorithms else STUDY_ALGORITHMS)
     res = run_study(args.scenario, seeds=args.seeds, out_dir=args.out, algorithms=algos,
-                    overrides=_overrides(args), scheduler=args.scheduler, workers=args.workers,
+                    overrides=overrides_from_args(args), scheduler=args.scheduler, workers=args.workers,
                     progress=not args.quiet, kinematics=not args.no_kinematics, force=args.force)
     print((res.out_dir / "tables" / "study.md").read_text())
     print(f"cosim: study of {len(res.records)} runs in {res.out_dir}; report {res.report}")
@@ -113,7 +96,7 @@ def cmd_compare(args: argparse.Namespace) -> int:
     _positive("--workers", args.workers)
     ngsim = None if args.ngsim == "none" else args.ngsim
     models = tuple(m.strip() for m in args.cfm_models.split(",") if m.strip())
-    res = run_compare(args.scenario, args.out, overrides=_overrides(args), ngsim=ngsim,
+    res = run_compare(args.scenario, args.out, overrides=overrides_from_args(args), ngsim=ngsim,
                       scheduler=args.scheduler, workers=args.workers, progress=not args.quiet,
                       force=args.force, cfm_models=models)
     print((res.out_dir / "compare.md").read_text())
@@ -141,7 +124,7 @@ def add_parsers(subparsers) -> None:
         "study", help="the paper's study: no FCW, CAMP, NHTSA x3 over several seeds",
         description="Run every FCW configuration on the same population and seeds; write "
                     "tables (mean, 95 %% CI over seeds), figures and report.html into --out.")
-    _scenario_options(p)
+    add_scenario_options(p, per_run=True)
     p.add_argument("--seeds", type=int, default=2,
                    help="number of seeds: the scenario's seed and the next ones (default 2)")
     p.add_argument("--algorithms", help="comma-separated FCW configurations "
@@ -155,7 +138,7 @@ def add_parsers(subparsers) -> None:
 
     p = subparsers.add_parser(
         "compare", help="pure CFM against driver in the loop on the same population and seed")
-    _scenario_options(p, mode=False)
+    add_scenario_options(p, mode=False, per_run=True)
     p.add_argument("--seed", type=int, help="random seed")
     p.add_argument("--fcw", help="FCW algorithm observing both modes (default: the scenario's, "
                                  "or camp)")

@@ -125,6 +125,8 @@ class NhtsaLevelsParams(NhtsaParams):
     three A values (m/s^2), early first."""
 
     levels: tuple[float, float, float] = (0.32 * G, 0.40 * G, 0.55 * G)
+    """m/s^2: the assumed host deceleration A of the early, intermediate and imminent levels
+    (0.32 g, 0.40 g, 0.55 g: the paper's; FCW.md section 2)"""
 
     def __post_init__(self) -> None:
         super().__post_init__()
@@ -231,7 +233,8 @@ def _table_name(name: str) -> str:
 class FcwParams:
     """The scenario's ``[fcw]`` table.
 
-    ``algorithm`` is a name from :func:`cosim.fcw.registry.names` (``"none"`` = no FCW). The
+    ``algorithm`` is a name from :func:`cosim.fcw.registry.names` (``"none"`` = no FCW), checked
+    when the scenario is loaded (:func:`cosim.fcw.registry.check_name`). The
     per-algorithm tables below are used when that algorithm is selected; a user-registered
     algorithm uses the default params given at registration (see :mod:`cosim.fcw.registry`).
 
@@ -280,21 +283,14 @@ class FcwParams:
 
     def __post_init__(self) -> None:
         check_range("min_speed", self.min_speed, 0.0, 70.0)
-        from cosim.fcw import registry  # lazy: the registry imports this module
-
-        known = registry.names()
-        check(self.algorithm in known, "algorithm", self.algorithm,
-              "must be one of the registered FCW algorithms: " + ", ".join(known))
+        # whether the name is registered is checked when the scenario is loaded
+        # (cosim.fcw.registry.check_name, from cosim.scenario): plugins register at run time
+        check(isinstance(self.algorithm, str) and bool(self.algorithm), "algorithm",
+              self.algorithm, "must name an FCW algorithm")
         check_range("period", self.period, 0.0, 10.0, lo_open=True)
         check_range("holdoff", self.holdoff, 0.0, 600.0)
 
-    def params_for(self, name: str | None = None) -> Any:
-        """The params instance of algorithm ``name`` (default: the selected one)."""
-        from cosim.fcw import registry
-
-        name = self.algorithm if name is None else name
-        algo = registry.get(name)
-        table = getattr(self, _table_name(name), None)
-        if isinstance(table, algo.params_cls):
-            return table
-        return algo.default_params
+    def table_for(self, name: str) -> Any:
+        """The ``[fcw.<name>]`` table of a built-in algorithm, None for any other name (the
+        registry then uses the params given at registration: :func:`cosim.fcw.registry.params_for`)."""
+        return getattr(self, _table_name(name), None)

@@ -43,6 +43,7 @@ from typing import Any
 
 import numpy as np
 
+from cosim.config import ConfigError
 from cosim.fcw import _kernels as _k
 from cosim.fcw import algorithms as _alg
 from cosim.fcw import params as _p
@@ -176,6 +177,24 @@ def get(name: str) -> Algorithm:
         ) from None
 
 
+def check_name(name: str, field: str = "fcw.algorithm") -> None:
+    """ConfigError (``field``, the name, the registered names) unless ``name`` is registered:
+    the scenario's check of its FCW algorithm (:func:`cosim.scenario.scenario_from_dict`)."""
+    known = names()
+    if not isinstance(name, str) or name not in _REGISTRY:
+        raise ConfigError(field, name,
+                          "must be one of the registered FCW algorithms: " + ", ".join(known))
+
+
+def params_for(fcw: _p.FcwParams, name: str | None = None) -> Any:
+    """The params instance of algorithm ``name`` (default: the one ``fcw`` selects): its
+    ``[fcw.<name>]`` table for a built-in, else the params given at registration."""
+    name = fcw.algorithm if name is None else name
+    algo = get(name)
+    table = fcw.table_for(name)
+    return table if isinstance(table, algo.params_cls) else algo.default_params
+
+
 def evaluator(fcw: _p.FcwParams, backend: str = "auto") -> Callable[..., np.ndarray]:
     """The selected algorithm of ``fcw`` bound to its params: ``f(R, vF, aF, vL, aL) -> (n,) bool``.
 
@@ -183,7 +202,7 @@ def evaluator(fcw: _p.FcwParams, backend: str = "auto") -> Callable[..., np.ndar
     ``backend`` as in :meth:`Algorithm.bind` (default: the compiled kernel when there is one).
     """
     algo = get(fcw.algorithm)
-    params = fcw.params_for(fcw.algorithm)
+    params = params_for(fcw)
     g = algo.bind(params, backend)
 
     def evaluate(R, vF, aF, vL, aL) -> np.ndarray:

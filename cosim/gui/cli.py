@@ -1,13 +1,17 @@
 """``cosim run --gui [--realtime F] [--no-xvfb]`` and ``cosim snapshot --at T --out FILE.png``.
 
-``add_parsers(sub)`` (called by :mod:`cosim.cli` after it made the ``run`` parser) adds the GUI
-options to ``run`` and registers ``snapshot``.
+``add_parsers(sub)`` (called by :mod:`cosim.cli.app` after it made the ``run`` parser) adds the
+GUI options to ``run`` and registers ``snapshot``.
 """
 
 from __future__ import annotations
 
 import argparse
 import sys
+
+from cosim.cli.options import add_run_options, overrides_from_args
+from cosim.cli.runs import run_and_report
+from cosim.config import ConfigError
 
 
 def _add_gui_options(p: argparse.ArgumentParser, realtime_default: float) -> None:
@@ -25,10 +29,8 @@ def add_parsers(sub) -> None:
         _add_gui_options(run, 1.0)
         plain = run.get_default("func")
         run.set_defaults(func=lambda args: cmd_run_gui(args) if args.gui else plain(args))
-    from cosim.cli import _add_run_options
-
     p = sub.add_parser("snapshot", help="run to time T and save a sumo-gui screenshot (PNG)")
-    _add_run_options(p)
+    add_run_options(p)
     p.add_argument("--at", type=float, required=True, metavar="T", help="simulated time, s")
     p.add_argument("--out", required=True, metavar="FILE.png", help="the screenshot")
     p.add_argument("--window", default="900,900", metavar="W,H", help="window size, px")
@@ -43,7 +45,6 @@ def _options(args: argparse.Namespace, window=(900, 900)):
 
 
 def cmd_run_gui(args: argparse.Namespace) -> int:
-    from cosim.cli import run_and_report
     from cosim.gui.display import DisplayError
     from cosim.gui.view import run_gui
 
@@ -57,8 +58,6 @@ def cmd_run_gui(args: argparse.Namespace) -> int:
 
 
 def cmd_snapshot(args: argparse.Namespace) -> int:
-    from cosim.cli import overrides_from_args
-    from cosim.config import ConfigError
     from cosim.engine import RunIncomplete
     from cosim.gui.display import DisplayError
     from cosim.gui.view import snapshot

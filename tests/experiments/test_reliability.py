@@ -286,7 +286,7 @@ def test_sigkill_at_random_points(tmp_path, seed, capsys):
     p.communicate(timeout=60)
     state = inspect_run(out)
     assert state.status in ("abandoned", "missing", "complete"), state.line()
-    from cosim.cli import main
+    from cosim.cli.app import main
 
     assert main(["status", str(out)]) == 0  # cosim status, in this process (no SUMO)
     assert f"{out}: {state.status}" in capsys.readouterr().out

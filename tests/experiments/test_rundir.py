@@ -181,7 +181,7 @@ def test_handling_signals_first_requests_second_raises():
 
 
 def test_cosim_status_lists_the_runs_of_a_study(tmp_path, capsys):
-    from cosim.cli import main
+    from cosim.cli.app import main
 
     runs = tmp_path / "study" / "runs"
     _fake_run(runs / "none-seed1")

@@ -65,29 +65,35 @@ def test_user_algorithm_as_documented():
         out = f(np.array([29.0, 31.0, np.nan]), np.array([20.0] * 3), 0.0,
                 np.array([10.0] * 3), 0.0)
         assert out.tolist() == [True, False, False]
-        assert fcw.params_for() == TtcParams()
+        assert registry.params_for(fcw) == TtcParams()
     finally:
         registry.unregister("ttc-3s")
+    # the frozen config does not consult the registry; loading a scenario does
+    assert FcwParams(algorithm="ttc-3s").algorithm == "ttc-3s"
     with pytest.raises(ConfigError, match="registered FCW algorithms"):
-        FcwParams(algorithm="ttc-3s")
+        registry.check_name("ttc-3s")
 
 
 def test_fcw_params_toml_tables_keep_setting_defaults():
     fcw = from_dict(FcwParams, {"algorithm": "nhtsa-early", "nhtsa_early": {"delay": 1.2},
                                 "camp_alt": {"delay": 1.0}})
-    assert fcw.params_for().decel == pytest.approx(0.32 * 9.80665)
-    assert fcw.params_for().delay == 1.2
-    assert fcw.params_for("nhtsa-imminent").decel == pytest.approx(0.55 * 9.80665)
+    assert registry.params_for(fcw).decel == pytest.approx(0.32 * 9.80665)
+    assert registry.params_for(fcw).delay == 1.2
+    assert registry.params_for(fcw, "nhtsa-imminent").decel == pytest.approx(0.55 * 9.80665)
     assert fcw.camp_alt.coefficients == "g"
-    assert fcw.params_for("camp").coefficients == "ft"
+    assert registry.params_for(fcw, "camp").coefficients == "ft"
     # round trip
     assert from_dict(FcwParams, to_dict(fcw)) == fcw
 
 
 def test_fcw_params_validation():
+    from cosim.scenario import load_scenario
+
     with pytest.raises(ConfigError, match="fcw.algorithm") as err:
-        from_dict(FcwParams, {"algorithm": "nope"}, "fcw")
+        load_scenario(None, {"fcw.algorithm": "nope"})
     assert "nhtsa-early" in str(err.value)
+    with pytest.raises(ConfigError, match="fcw.algorithm"):
+        from_dict(FcwParams, {"algorithm": ""}, "fcw")
     with pytest.raises(ConfigError, match="period"):
         FcwParams(period=0.0)
     with pytest.raises(ConfigError, match="fcw.nhtsa_early.decel"):

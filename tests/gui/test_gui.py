@@ -139,7 +139,7 @@ def test_no_display_and_no_xvfb_is_a_clear_error(monkeypatch):
 def test_cli_no_display_exit_code(monkeypatch, capsys, tmp_path):
     import argparse
 
-    from cosim.cli import build_parser
+    from cosim.cli.app import build_parser
 
     monkeypatch.delenv("DISPLAY", raising=False)
     parser = build_parser()

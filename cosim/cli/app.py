@@ -1,0 +1,80 @@
+"""The ``cosim`` command line. Bad input -> one line on stderr naming the field, exit code 2.
+
+Exit codes: 0 done; 2 bad input (nothing started, nothing written); 3 incomplete: interrupted
+by SIGINT/SIGTERM (the runs in flight end at the next step, their outputs marked
+``interrupted``), or a run failed (its outputs marked ``failed``), or its outputs could not be
+written (nothing replaced).
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+
+from cosim import stop
+from cosim.cli.options import EXIT_BAD_INPUT, EXIT_INCOMPLETE, add_run_options
+from cosim.cli.runs import cmd_plot, cmd_run, cmd_status
+from cosim.config import ConfigError
+from cosim.experiments.cli import add_parsers as add_experiments
+from cosim.gui.cli import add_parsers as add_gui
+from cosim.ngsim.cli import add_parser as add_ngsim
+from cosim.plugins import load_plugin
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(prog="cosim", description=__doc__)
+    parser.add_argument("--plugin", action="append", default=[], metavar="FILE.py|MODULE",
+                        help="import this first (e.g. a module that registers an FCW algorithm)")
+    sub = parser.add_subparsers(dest="command", required=True)
+    p = sub.add_parser("run", help="run one scenario")
+    add_run_options(p)
+    p.add_argument("--out", default="runs/latest", help="output directory (default runs/latest)")
+    p.add_argument("--quiet", action="store_true", help="no progress bar")
+    p.add_argument("--force", "--overwrite", action="store_true", dest="force",
+                   help="replace a finished run in --out (only once the new run has results)")
+    p.set_defaults(func=cmd_run)
+    p = sub.add_parser("status", help="what run directories hold: complete, interrupted, "
+                                      "failed, running, abandoned")
+    p.add_argument("dirs", nargs="+", metavar="DIR",
+                   help="a run directory, or a study/sweep/compare directory (its runs/)")
+    p.set_defaults(func=cmd_status)
+    p = sub.add_parser("plot", help="figures: 'kinematics' = one driver, dil against cfm")
+    p.add_argument("what", choices=["kinematics"])
+    add_run_options(p)
+    p.add_argument("--out", default="runs/kinematics", help="output directory")
+    p.add_argument("--force", action="store_true", help="recompute cached traces")
+    p.set_defaults(func=cmd_plot)
+    add_experiments(sub)
+    add_ngsim(sub)
+    add_gui(sub)  # after "run": it adds --gui / --realtime to it
+    return parser
+
+
+def main(argv: list[str] | None = None) -> int:
+    # SIGINT/SIGTERM: the run stops at its next step, exit 3; the console script (argv None)
+    # then ignores them while the interpreter shuts down (its exit code stays the work's)
+    with stop.handling_signals(restore=argv is not None):
+        parser = build_parser()
+        args = parser.parse_args(argv)
+        try:
+            for plugin in args.plugin:
+                # it may register FCW algorithms; also loaded on the workers of a study or
+                # sweep on Dask (cosim.plugins)
+                load_plugin(plugin)
+            code = int(args.func(args) or 0)
+            sys.stdout.flush()  # while a signal still means "stop", not "die"
+            return code
+        except ConfigError as err:
+            print(f"cosim: error: {err}", file=sys.stderr)
+            return EXIT_BAD_INPUT
+        except stop.Interrupted as err:
+            print(f"cosim: interrupted ({err.reason})", file=sys.stderr)
+            return EXIT_INCOMPLETE
+        except KeyboardInterrupt as err:  # a second signal: stop now
+            print(f"cosim: stopped at once ({err or 'KeyboardInterrupt'}); what was being "
+                  "written was discarded", file=sys.stderr)
+            return EXIT_INCOMPLETE
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,63 @@
+"""Options and exit codes shared by the ``cosim`` sub-commands, and the scenario overrides they
+make (``--mode``, ``--duration``, ``--vehicles``, ``--net``, ``--seed``, ``--fcw``, ``--set``)."""
+
+from __future__ import annotations
+
+import argparse
+import tomllib
+from typing import Any
+
+from cosim.config import ConfigError
+
+EXIT_OK = 0
+EXIT_BAD_INPUT = 2
+"""bad input: nothing started, nothing written"""
+EXIT_INCOMPLETE = 3
+"""interrupted by SIGINT/SIGTERM, a run failed, or its outputs could not be written"""
+
+
+def add_scenario_options(p: argparse.ArgumentParser, mode: bool = True,
+                         per_run: bool = False) -> None:
+    """The scenario and its overrides: ``SCENARIO``, ``--mode`` (unless ``mode`` is false),
+    ``--duration``, ``--vehicles``, ``--net``, ``--set``. ``per_run``: a command of several runs
+    (the duration is each run's)."""
+    p.add_argument("scenario", nargs="?", help="scenario TOML (default: the paper's study)")
+    if mode:
+        p.add_argument("--mode", choices=["dil", "cfm"], help="driver in the loop or SUMO's IDM")
+    p.add_argument("--duration", type=float,
+                   help="simulated seconds per run" if per_run else "simulated seconds")
+    p.add_argument("--vehicles", type=int, help="fleet size")
+    p.add_argument("--net", help="a SUMO .net.xml (or a shipped network name)")
+    p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
+                   help="any scenario field, e.g. --set radio.per=0.5 (TOML value syntax)")
+
+
+def add_run_options(p: argparse.ArgumentParser) -> None:
+    """The options of one run: :func:`add_scenario_options` plus ``--seed`` and ``--fcw``."""
+    add_scenario_options(p)
+    p.add_argument("--seed", type=int, help="random seed (SUMO's and cosim's)")
+    p.add_argument("--fcw", help="FCW algorithm: none, camp, nhtsa-early, ...")
+
+
+def overrides_from_args(args: argparse.Namespace) -> dict[str, Any]:
+    """Dotted scenario keys -> values from the options given (``--set`` values in TOML syntax;
+    a value that is not TOML is taken as a string)."""
+    ov: dict[str, Any] = {}
+    for key, name in (("mode", "mode"), ("duration", "duration"), ("fleet.vehicles", "vehicles"),
+                      ("network.net", "net"), ("seed", "seed"), ("fcw.algorithm", "fcw")):
+        value = getattr(args, name, None)
+        if value is not None:
+            ov[key] = value
+    if "fleet.vehicles" in ov:
+        # exact class counts belong to a fleet size: a different size samples the classes freely
+        ov.setdefault("population.exact_counts", [])
+    for item in getattr(args, "set", []) or []:
+        if "=" not in item:
+            raise ConfigError("--set", item, "must be KEY=VALUE")
+        key, raw = item.split("=", 1)
+        try:
+            value = tomllib.loads(f"v = {raw}")["v"]
+        except tomllib.TOMLDecodeError:
+            value = raw
+        ov[key.strip()] = value
+    return ov
