@@ -267,7 +267,9 @@ class Engine:
             dilemma_decel=dp.dilemma_decel, yield_timegap=dp.yield_timegap,
             yield_accel=dp.yield_accel, limit_decel_factor=dp.limit_decel_factor,
             lane_end_margin=dp.lane_end_margin, stop_speed=dp.stop_speed,
-            v0_base=self.pop.v0, beta=drv.beta, v0_out=drv.v0)
+            brake_buildup=dp.dilemma_buildup, v0_base=self.pop.v0,
+            driver_rows=(drv.beta, drv.tau, drv.alpha, drv.s0),
+            v0_out=drv.v0)
 
     # ------------------------------------------------------------------ set-up
     def driver_types(self) -> list[DriverType]:
@@ -686,7 +688,7 @@ class Engine:
         st = self.bridge.state
         dyn = self.dyn
         if self.road is not None:
-            gap, vl, present = self.road.step(self.t, dyn.speed)
+            gap, vl, present = self.road.step(self.t, dyn.speed, dyn.accel)
         else:
             gap, vl, present = st.gap, st.leader_speed, st.leader >= 0
         pedal = self.driver.step(self.t, dyn.speed, dyn.accel, gap, vl, present)

@@ -207,6 +207,11 @@ class DriverParams:
     8:112, with the 10 ft/s^2 = 3.0 m/s^2 comfortable deceleration of ITE's yellow-interval
     formula, ITE 2020 'Guidelines for Determining Traffic Signal Change and Clearance Intervals');
     the same deceleration decides when a driver is committed at a yield link"""
+    dilemma_buildup: float = 1.0
+    """s, the time the pedal loop needs to build the brake up to dilemma_decel, added to the
+    reaction time in the dilemma-zone and commitment rules (ours, from the model: at
+    pedal_rate_max 0.5 /s a brake of 3.0 / 7.96 takes ~0.75 s, plus the 0.2 s pedal switch; the
+    acceleration held through the reaction time counts too, cosim.sumo_bridge._road)"""
     yield_timegap: float = 1.0
     """s, yield links: a foe blocks if it arrives at the junction before the driver has crossed
     it plus this gap (SUMO's junction model default jmTimegapMinor = 1 s, the time the minor
@@ -273,6 +278,7 @@ class DriverParams:
         check_range("stop_speed", self.stop_speed, 0.0, 5.0)
         check_range("standstill_gap", self.standstill_gap, 0.0, 1000.0)
         check_range("dilemma_decel", self.dilemma_decel, 0.0, 20.0, lo_open=True)
+        check_range("dilemma_buildup", self.dilemma_buildup, 0.0, 10.0)
         check_range("yield_timegap", self.yield_timegap, 0.0, 60.0)
         check_range("yield_accel", self.yield_accel, 0.0, 20.0, lo_open=True)
         check_range("limit_decel_factor", self.limit_decel_factor, 0.0, 10.0, lo_open=True)

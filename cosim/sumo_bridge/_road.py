@@ -33,9 +33,10 @@ RF_RED_T, RF_YIELD_T, RF_FIRST_D = 0, 1, 2
 N_RF = 3
 FLAG_RED, FLAG_BLOCKED = 1, 2
 # float parameters
-(Q_REF, Q_TR, Q_DILEMMA, Q_GAP, Q_ACC, Q_LIMIT, Q_MARGIN, Q_LOOKAHEAD, Q_STOP_V) = range(9)
-N_Q = 9
+(Q_REF, Q_TR, Q_DILEMMA, Q_GAP, Q_ACC, Q_LIMIT, Q_MARGIN, Q_LOOKAHEAD, Q_STOP_V, Q_BUILD) = range(10)
+N_Q = 10
 MAX_HOPS = 8  # links walked ahead at most (and the lookahead)
+FOE_HOPS = 3  # links ahead at which a vehicle counts as an approaching foe
 STOPPED_AT_LINE = 4.0  # m: a driver standing within this of a stop line has stopped at it
 
 
@@ -65,7 +66,34 @@ def _char(k, link_sig_pos, link_state, sig):
 
 @njit(cache=True, inline="always")
 def _is_red(c):
-    return c == C_r or c == C_u
+    return c == C_r or c == C_u  # noqa: SIM109
+
+
+@njit(cache=True, inline="always")
+def dilemma_distance(v, a, t_r, t_b, a_c):
+    """m: the shortest distance to a stop line at which a driver at ``v`` (m/s), accelerating at
+    ``a`` (m/s^2), can still stop at ``a_c``: it keeps its acceleration (if positive) through the
+    reaction time ``t_r``, then needs ``t_b`` to build the brake up, then brakes at ``a_c``
+    (Gazis, Herman & Maradudin 1960's critical distance, with the model's own pedal loop)."""
+    a = max(a, 0.0)
+    v_r = v + a * t_r
+    return v * t_r + 0.5 * a * t_r * t_r + v_r * t_b + v_r * v_r / (2.0 * a_c)
+
+
+@njit(cache=True, inline="always")
+def _more_binding(g_a, v_a, g_b, v_b, v, s0, T, alpha, beta):
+    """Whether a target at gap ``g_a`` moving at ``v_a`` constrains the IDM more than one at
+    ``g_b``, ``v_b``: the larger interaction ratio s*/s (the IDM's braking term grows with it)."""
+    if not g_b < np.inf:
+        return True
+    if g_a <= 0.0:
+        return True
+    if g_b <= 0.0:
+        return False
+    k = 2.0 * math.sqrt(alpha * beta)
+    sa = s0 + max(v * T + v * (v - v_a) / k, 0.0)
+    sb = s0 + max(v * T + v * (v - v_b) / k, 0.0)
+    return sa * g_b > sb * g_a
 
 
 @njit(cache=True)
@@ -89,15 +117,16 @@ def _blocked(k, a_e, l_e, zipper, foe0, foes, occ, arr, gap):
 
 
 @njit(cache=True)
-def road_step(t, active, wrecked, lane, pos, speed, gap, leader_speed, leader, veh_length,
-              beta, v0_base, v0_out, route, rlen, ri, rf, lane_internal, lane_length,
+def road_step(t, active, wrecked, lane, pos, speed, accel, gap, leader_speed, leader, veh_length,
+              beta, tau, alpha, s0, v0_base, v0_out, route, rlen, ri, rf, lane_internal, lane_length,
               lane_speed, lane_edge, edge_lane0, lane_link0, link_to_lane, link_to_edge,
               link_via_len, link_via_speed, link_sig_pos, link_state, foe0, foes, int_link,
               int_rest, int_to_lane, sig, arr, occ, par, out_gap, out_vl, present):
     """Obstacles and speed limits of every row, in place.
 
     Writes ``out_gap``, ``out_vl``, ``present`` (the view the driver perceives: the leader, or
-    a standing obstacle at speed 0 when that is nearer) and ``v0_out`` (the driver's desired
+    a standing obstacle at speed 0 when that one constrains it more: the larger IDM interaction
+    ratio s*/s, so a leader that crosses ahead of a red light does not hide the stop line) and ``v0_out`` (the driver's desired
     speed: ``v0_base`` scaled by the speed it may drive here over the reference limit);
     updates the per-row state ``ri`` / ``rf`` (route index, yellow decisions, commitments,
     crossings on red and failures to yield with their times). ``arr`` (4, K) and ``occ`` (K,)
@@ -114,6 +143,7 @@ def road_step(t, active, wrecked, lane, pos, speed, gap, leader_speed, leader, v
     margin = par[Q_MARGIN]
     lookahead = par[Q_LOOKAHEAD]
     v_stop = par[Q_STOP_V]
+    t_b = par[Q_BUILD]
     inf = np.inf
     for k in range(n_links):
         occ[k] = False
@@ -147,20 +177,30 @@ def road_step(t, active, wrecked, lane, pos, speed, gap, leader_speed, leader, v
         d = lane_length[L] - pos[i]
         ri[RI_FIRST, i] = k
         rf[RF_FIRST_D, i] = d
-        c = _char(k, link_sig_pos, link_state, sig)
-        if _is_red(c):
-            continue  # it will not come (it stops at its red light)
         v = speed[i]
-        a = _t_cover(d, v, acc)
-        lv = _t_cover(d + link_via_len[k] + veh_length[i], v, acc)
-        if a < arr[0, k]:
-            arr[2, k] = arr[0, k]
-            arr[3, k] = arr[1, k]
-            arr[0, k] = a
-            arr[1, k] = lv
-        elif a < arr[2, k]:
-            arr[2, k] = a
-            arr[3, k] = lv
+        # the vehicle's arrivals at the links ahead on its route (a short lane before a junction
+        # must not hide a foe that is still on the lane before it)
+        for hop in range(FOE_HOPS):
+            c = _char(k, link_sig_pos, link_state, sig)
+            if _is_red(c):
+                break  # it will not come (it stops at its red light)
+            a = _t_cover(d, v, acc)
+            lv = _t_cover(d + link_via_len[k] + veh_length[i], v, acc)
+            if a < arr[0, k]:
+                arr[2, k] = arr[0, k]
+                arr[3, k] = arr[1, k]
+                arr[0, k] = a
+                arr[1, k] = lv
+            elif a < arr[2, k]:
+                arr[2, k] = a
+                arr[3, k] = lv
+            nl = link_to_lane[k]
+            d = d + link_via_len[k] + lane_length[nl]
+            if d > lookahead or j + hop + 2 >= m:
+                break
+            k = _find_link(nl, route[i, j + hop + 2], lane_link0, link_to_edge)
+            if k < 0:
+                break
     # pass 2: walk each route ahead
     for i in range(n):
         g0 = gap[i]
@@ -239,16 +279,16 @@ def road_step(t, active, wrecked, lane, pos, speed, gap, leader_speed, leader, v
                     # the dilemma zone: go on if stopping would need more than a_c after the
                     # reaction time (decided once, at the first yellow seen)
                     ri[RI_DEC, i] = k
-                    room = d_end - v * t_r
-                    ri[RI_GO, i] = 1 if (room <= 0.0 or v * v > 2.0 * a_c * room) else 0
+                    ri[RI_GO, i] = 1 if d_end < dilemma_distance(v, accel[i], t_r, t_b, a_c) \
+                        else 0
                 stop = not (ri[RI_DEC, i] == k and ri[RI_GO, i] == 1)
             else:
                 if ri[RI_DEC, i] == k:
                     ri[RI_DEC, i] = -1
-                if c == C_G or c == C_O or c == C_M:
+                if c == C_G or c == C_O or c == C_M:  # noqa: SIM109 (numba: scalar compares)
                     stop = False
                 else:
-                    must_halt = (c == C_s or c == C_EQ) and ri[RI_STOPPED, i] != k
+                    must_halt = (c == C_s or c == C_EQ) and ri[RI_STOPPED, i] != k  # noqa: SIM109
                     if must_halt:
                         stop = True
                         if v <= v_stop and d_end <= STOPPED_AT_LINE:
@@ -258,13 +298,13 @@ def road_step(t, active, wrecked, lane, pos, speed, gap, leader_speed, leader, v
                         l_e = _t_cover(d_end + link_via_len[k] + ln, v, acc)
                         if _blocked(k, a_e, l_e, zipper, foe0, foes, occ, arr, tgap):
                             stop = True
-                        elif v * v > 2.0 * a_c * d_end:
+                        elif d_end < dilemma_distance(v, accel[i], t_r, t_b, a_c):
                             ri[RI_COMMIT, i] = k  # it can no longer stop comfortably: it goes
             if own and first_k < 0:
                 first_k = k
                 if _is_red(c):
                     first_flags |= FLAG_RED
-                if not (c == C_G or c == C_O or c == C_M or _is_red(c) or c == C_y):
+                if not (c == C_G or c == C_O or c == C_M or _is_red(c) or c == C_y):  # noqa: SIM109 (numba: scalar compares)
                     # the true state at this step, whatever the driver perceives or decided
                     a_e = _t_cover(d_end, v, acc)
                     l_e = _t_cover(d_end + link_via_len[k] + ln, v, acc)
@@ -291,7 +331,8 @@ def road_step(t, active, wrecked, lane, pos, speed, gap, leader_speed, leader, v
             ri[RI_LAST, i] = first_k
             ri[RI_FLAGS, i] = first_flags
         v0_out[i] = v0_base[i] * (allow / ref)
-        if obs < g0:
+        if obs < inf and _more_binding(obs, 0.0, g0, leader_speed[i], v, s0[i], tau[i],
+                                       alpha[i], beta[i]):
             out_gap[i] = obs
             out_vl[i] = 0.0
             present[i] = True

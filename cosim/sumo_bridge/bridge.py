@@ -31,7 +31,12 @@ import numpy as np
 
 from cosim.state import FleetState
 from cosim.sumo_bridge import _kernels as _k
-from cosim.sumo_bridge.geometry import LaneTable, read_lanes, successor_edges
+from cosim.sumo_bridge.geometry import (
+    LaneTable,
+    lane_successor_edges,
+    read_lanes,
+    successor_edges,
+)
 
 SPEED_MODE_OVERRIDE = 32
 PREDICT_MAX_SPEED = 69.0  # m/s: positions are predicted only below the vTypes' maxSpeed (70)
@@ -149,6 +154,7 @@ class SumoBridge:
         self.lanes: LaneTable = read_lanes(self.net_file)
         self.lane_index = self.lanes.index()
         self.succ = successor_edges(self.net_file)
+        self._lane_succ: dict[str, list[str]] | None = None  # read when the road needs it
         self.state = FleetState(n)
         self.t = 0.0
         self.ids: list[str | None] = [None] * n  # SUMO id of each row's current vehicle
@@ -172,6 +178,7 @@ class SumoBridge:
         self.edge_code = edge_code  # edge id -> code (lanes of an edge are contiguous)
         self._lane_edge = np.array([edge_code[e] for e in self.lanes.edge], np.int64)
         self.road = None  # cosim.sumo_bridge.road.RoadPerception (dil), told every route
+        self.rerouted = 0  # vehicles that took another turn, stuck at the end of their lane
         self._index_in_edge = np.asarray(self.lanes.index_in_edge, np.int64)
         self._empty = np.zeros(0)  # stands in for an array a kernel does not read
         self._rows_buf = np.empty(n, np.int64)  # rows of the vehicles pull() found, lane by lane
@@ -250,11 +257,17 @@ class SumoBridge:
             self._started = False
 
     # ----------------------------------------------------------------- fleet
-    def _random_route(self, start_edge: str) -> list[str]:
+    def _random_route(self, start_edge: str, lane: str | None = None) -> list[str]:
+        """A random walk from ``start_edge``; with ``lane`` (the road perception on) the first
+        hop is one that lane connects to, so that no lane change is needed to follow it."""
         route = [start_edge]
         e = start_edge
-        for _ in range(self.route_edges - 1):
+        for h in range(self.route_edges - 1):
             nxt = self.succ.get(e, [])
+            if h == 0 and lane is not None:
+                if self._lane_succ is None:
+                    self._lane_succ = lane_successor_edges(self.net_file)
+                nxt = [x for x in self._lane_succ.get(lane, []) if x in nxt] or nxt
             if not nxt:
                 break
             # a single successor draws nothing (rng.integers(1) consumes no random bits either)
@@ -270,7 +283,7 @@ class SumoBridge:
         self.generation[row] += 1
         vid = f"d{row}" if self.generation[row] == 1 else f"d{row}.{self.generation[row] - 1}"
         edge = self.lanes.edge[lane]
-        route = self._random_route(edge)
+        route = self._random_route(edge, self.lanes.ids[lane] if self.road is not None else None)
         rid = f"r_{vid}"
         self.api.route.add(rid, route)
         self._routes[row] = route
@@ -639,6 +652,20 @@ class SumoBridge:
         """
         get_idx = self.v.getRouteIndex
         keep = max(4, self.route_edges // 3)
+        stuck = self.road.stuck_rows(self.state) if self.road is not None else ()
+        for row in stuck:
+            # standing at the end of a lane that does not lead on along its route, unable to
+            # change lanes: the driver takes a turn its lane allows (a missed turn)
+            vid = self.ids[row]
+            lane = self.lanes.ids[self.state.lane[row]]
+            route = self._random_route(self.lanes.edge[self.state.lane[row]], lane)
+            try:
+                self.v.setRoute(vid, route)
+            except self.api.TraCIException:
+                continue
+            self._routes[row] = route
+            self.road.set_route(row, route)
+            self.rerouted += 1
         for row in np.flatnonzero(self.state.active):
             vid = self.ids[row]
             route = self._routes[row]

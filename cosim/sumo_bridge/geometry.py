@@ -152,3 +152,20 @@ def successor_edges(net_file: str | Path) -> dict[str, list[str]]:
              and any(passenger_connection(c) for c in conns)}
         )
     return out
+
+
+def lane_successor_edges(net_file: str | Path) -> dict[str, list[str]]:
+    """Lane id -> ids of the normal edges a passenger car on that lane can drive to (the
+    first hop of a route drawn for a vehicle inserted on, or stuck at the end of, that lane)."""
+    import sumolib
+
+    net = sumolib.net.readNet(str(net_file))
+    out: dict[str, list[str]] = {}
+    for e in net.getEdges():
+        for ln in e.getLanes():
+            if not ln.allows("passenger"):
+                continue
+            out[ln.getID()] = sorted({c.getTo().getID() for c in ln.getOutgoing()
+                                      if c.getTo().getID() != e.getID()
+                                      and passenger_connection(c)})
+    return out

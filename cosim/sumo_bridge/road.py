@@ -248,7 +248,8 @@ class RoadPerception:
     def __init__(self, bridge, table: RoadTable, *, ref_limit: float, reaction_time: float,
                  dilemma_decel: float, yield_timegap: float, yield_accel: float,
                  limit_decel_factor: float, lane_end_margin: float, stop_speed: float,
-                 v0_base: np.ndarray, beta: np.ndarray, v0_out: np.ndarray):
+                 brake_buildup: float,
+                 v0_base: np.ndarray, driver_rows: tuple, v0_out: np.ndarray):
         n = bridge.n
         self.bridge = bridge
         self.table = table
@@ -273,14 +274,17 @@ class RoadPerception:
         self.par[_r.Q_MARGIN] = lane_end_margin
         self.par[_r.Q_LOOKAHEAD] = bridge.lookahead
         self.par[_r.Q_STOP_V] = stop_speed
+        self.par[_r.Q_BUILD] = brake_buildup
         self.v0_base = np.array(v0_base, float)
-        self.beta = beta  # the driver model's rows (views)
+        # the driver model's per-driver rows (views): beta, tau, alpha, s0
+        self.beta, self.tau, self.alpha, self.s0 = driver_rows
         self.v0_out = v0_out
         self.sig = np.zeros(sum(table.tls_len), np.uint8)
         self.gap = np.full(n, np.inf)  # the driver's view: leader or obstacle
         self.leader_speed = np.full(n, np.nan)
         self.present = np.zeros(n, bool)
         self._get_state = None
+        self._end_since = np.full(n, np.inf)  # s, since when a row stands at its lane end
         bridge.road = self
         for row, edges in bridge._routes.items():
             self.set_route(row, edges)
@@ -318,22 +322,34 @@ class RoadPerception:
         """Arguments of road_step after the fleet's (t ... veh_length) block."""
         T = self.table
         b = self.bridge
-        return (self.beta, self.v0_base, self.v0_out, self.route, self.rlen, self.ri, self.rf,
+        return (self.beta, self.tau, self.alpha, self.s0, self.v0_base, self.v0_out, self.route, self.rlen, self.ri, self.rf,
                 b.lanes.internal, b.lanes.length, b.lanes.speed, b._lane_edge, T.edge_lane0,
                 T.lane_link0, T.link_to_lane, T.link_to_edge, T.link_via_len, T.link_via_speed,
                 T.link_sig_pos, T.link_state, T.foe0, T.foes, T.int_link, T.int_rest,
                 T.int_to_lane, self.sig, self._arr, self._occ, self.par, self.gap,
                 self.leader_speed, self.present)
 
-    def step(self, t: float, speed: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    def step(self, t: float, speed: np.ndarray, accel: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """The driver's view (gap, leader speed, present) with the road's obstacles, and v0
         written into the driver model's row (the staged path; the fused one calls the kernel
         inside :func:`cosim.engine_kernel.dil_step_road`)."""
         st = self.bridge.state
         self.read_signals()
-        _r.road_step(t, st.active, st.wrecked, st.lane, st.pos, speed, st.gap, st.leader_speed,
+        _r.road_step(t, st.active, st.wrecked, st.lane, st.pos, speed, accel, st.gap, st.leader_speed,
                      st.leader, self.bridge._length, *self.kernel_args())
         return self.gap, self.leader_speed, self.present
+
+    def stuck_rows(self, st, wait: float = 10.0) -> np.ndarray:
+        """Rows standing (below the stop speed) at the end of their lane, which does not lead
+        on along their route, for ``wait`` s (checked at the bridge's route checks)."""
+        end = self.ri[_r.RI_END]
+        at_end = st.active & ~st.wrecked & (end >= 0) & (end == st.lane) & \
+            (st.speed <= self.par[_r.Q_STOP_V])
+        since = self._end_since
+        since[~at_end] = np.inf
+        newly = at_end & ~np.isfinite(since)
+        since[newly] = self.bridge.t
+        return np.flatnonzero(at_end & (self.bridge.t - since >= wait))
 
     @property
     def ran_red(self) -> np.ndarray:

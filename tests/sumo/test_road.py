@@ -1,0 +1,130 @@
+"""The driver perceives the road (issue 15): traffic lights, right of way, speed limits, lane ends.
+
+Integration tests on the real SUMO, audited independently of the driver's own view
+(:mod:`road_audit`: red crossings from SUMO's signal states, speeds from SUMO's getters, the
+dilemma zone written again from its documented rule), plus the static tables read from real
+network files.
+"""
+
+from __future__ import annotations
+
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from cosim.engine import Engine, run
+from cosim.scenario import load_scenario
+
+sys.path.insert(0, str(Path(__file__).parent))
+from road_audit import AuditedEngine  # noqa: E402
+
+pytestmark = pytest.mark.sumo
+
+
+def wheel_net(rel: str) -> Path:
+    import sumo
+
+    p = Path(sumo.SUMO_HOME) / "tools" / rel
+    if not p.is_file():
+        pytest.skip(f"{rel} is not in this eclipse-sumo wheel")
+    return p
+
+
+def scenario(net, mode="dil", duration=150.0, vehicles=80, **extra):
+    return load_scenario(overrides={
+        "network.net": str(net), "mode": mode, "duration": duration, "fleet.vehicles": vehicles,
+        "population.exact_counts": [], "driver.distracted_fraction": 0.0,
+        "output.progress": False, **extra})
+
+
+@pytest.mark.parametrize("net", ["urban_grid", "game/grid6/grid6.net.xml"])
+def test_signalised_networks_no_red_running_no_speeding_few_crashes(net):
+    path = net if "/" not in net else wheel_net(net)
+    eng = AuditedEngine(scenario(path))
+    res = eng.run()
+    assert eng.crossings > 150  # the traffic flows through the junctions
+    # a crossing on red only from inside the dilemma zone at the yellow onset
+    assert eng.red_crossings == []
+    assert eng.speeding == []  # never over 1.1 x limit x class factor past the lane's first 50 m
+    cfm = run(scenario(path, mode="cfm")).summary["collisions"]
+    assert res.summary["collisions"] <= cfm + 2
+
+
+def test_without_road_perception_the_driver_runs_red_lights():
+    """The audit catches what the road perception prevents (the test can fail)."""
+    eng = AuditedEngine(scenario("urban_grid", **{"driver.road_perception": False}))
+    res = eng.run()
+    assert len(eng.red_crossings) > 20
+    assert res.summary["collisions"] > 5
+
+
+def test_motorway_merge_and_lane_drop_no_lane_end_crash():
+    eng = AuditedEngine(scenario("motorway_ramp", duration=200.0))
+    res = eng.run()
+    assert eng.speeding == []
+    c = res.collisions
+    # nobody runs into a car standing at the end of the acceleration lane or the dropped lane
+    for lane, pos in zip(c.get("lane", []), c.get("pos", [])):
+        assert not (lane == "main2_0" and pos > 494.5 - 6.0)  # 494.5 m: main2_0's length
+    assert res.summary["collisions"] <= 2
+
+
+def test_ring_has_no_road_perception():
+    """On the ring nothing acts: the engine keeps the plain fused step (results bit for bit,
+    tests/test_results_digest.py)."""
+    eng = Engine(load_scenario(overrides={"duration": 1.0, "output.progress": False}))
+    assert eng.road is None
+
+
+def test_static_tables_of_a_priority_merge():
+    """ramp.net.xml's gneJ14: the minor link (m) from gneE16 yields to the major one from gneE17,
+    as the junction's <request> response bits say; the major yields to nobody."""
+    from cosim.sumo_bridge.bridge import SumoBridge
+    from cosim.sumo_bridge.road import read_road
+
+    net = wheel_net("game/ramp/ramp.net.xml")
+    b = SumoBridge(net, n=2, step_length=0.1, seed=1)
+    T = read_road(net, b.lane_index, b.edge_code, b._lane_edge, b._drive_lanes,
+                  b.lanes.speed, b.lanes.length)
+    ids = b.lanes.ids
+
+    def link(frm, to):
+        lane = b.lane_index[frm]
+        for k in range(T.lane_link0[lane], T.lane_link0[lane + 1]):
+            if ids[T.link_to_lane[k]] == to:
+                return k
+        raise AssertionError(f"no link {frm} -> {to}")
+
+    minor, major = link("gneE16_0", "gneE18_0"), link("gneE17_0", "gneE18_0")
+    assert chr(T.link_state[minor]) == "m" and chr(T.link_state[major]) == "M"
+    assert T.foes[T.foe0[minor]:T.foe0[minor + 1]].tolist() == [major]
+    assert T.foe0[major + 1] == T.foe0[major]
+    assert T.int_link[b.lane_index[":gneJ14_1_0"]] == minor
+    assert T.acts and T.tls_ids
+
+
+def test_dilemma_distance_is_the_documented_rule():
+    from cosim.sumo_bridge._road import dilemma_distance
+
+    # 12 m/s, not accelerating, t_r 1.4 s, build-up 1 s, 3 m/s^2: 16.8 + 12 + 24 m
+    assert dilemma_distance(12.0, 0.0, 1.4, 1.0, 3.0) == pytest.approx(52.8)
+    # accelerating at 1 m/s^2 through the reaction time: faster and further at the brake
+    v_r = 13.4
+    want = 12 * 1.4 + 0.5 * 1.4**2 + v_r * 1.0 + v_r**2 / 6.0
+    assert dilemma_distance(12.0, 1.0, 1.4, 1.0, 3.0) == pytest.approx(want)
+    assert dilemma_distance(12.0, -2.0, 1.4, 1.0, 3.0) == pytest.approx(52.8)
+
+
+def test_speed_limit_follows_the_lane():
+    """urban_grid's junction lanes are slower than its streets: the drivers' v0 there is the
+    class factor x the junction lane's limit (from the road kernel), never the network's top."""
+    eng = Engine(scenario("urban_grid", duration=60.0, vehicles=60))
+    eng.run()
+    st = eng.bridge.state
+    on = np.flatnonzero(st.active & (st.lane >= 0))
+    lim = eng.bridge.lanes.speed[st.lane[on]]
+    factor = eng.pop.v0[on] / eng.speed_limit
+    assert np.all(eng.driver.v0[on] <= factor * lim + 1e-9)
+    assert np.any(eng.driver.v0[on] < eng.pop.v0[on])
