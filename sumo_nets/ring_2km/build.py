@@ -1,7 +1,7 @@
 """Build the 2 km closed ring: plain node/edge XML -> netconvert -> ring_2km.net.xml.
 
 Four quarter-circle edges (500 m each along the polyline) with a smooth circular shape, three lanes
-(docs/model.md, "Why three lanes"), no internal junction links so that the lane lengths add up to exactly
+(docs/coupling.md, "Why three lanes"), no internal junction links so that the lane lengths add up to exactly
 2,000 m and a vehicle passes from one edge to the next without a junction lane in between.
 Run:  python sumo_nets/ring_2km/build.py [OUT_DIR]   (uses netconvert from the eclipse-sumo wheel)
 writes the plain XML next to this script and cosim/data/nets/ring_2km/ring_2km.net.xml (the
