@@ -669,7 +669,10 @@ class SumoBridge:
         for row in np.flatnonzero(self.state.active):
             vid = self.ids[row]
             route = self._routes[row]
-            idx = get_idx(vid)
+            try:
+                idx = get_idx(vid)
+            except self.api.TraCIException:
+                continue  # it left since the last read (cfm mode reads only now and then)
             if idx < 0 or len(route) - idx > keep:
                 continue
             ext = self._random_route(route[-1])[1:]
