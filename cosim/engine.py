@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import json
 import math
+import os
 import tempfile
 import time
 from dataclasses import dataclass, field
@@ -357,6 +358,8 @@ class Engine:
             raise
         if rd is not None:
             rd.commit(produced=self.steps_done > 0)
+            if error is None:  # finished: nothing to resume any more
+                checkpoint_path(rd.final).unlink(missing_ok=True)
         if error is not None:
             raise RunIncomplete(res, error, kept_previous=rd is not None and rd.kept_previous) \
                 from error
@@ -364,9 +367,10 @@ class Engine:
 
     def _run_in(self, rd: RunDir | None, n_steps: int) -> tuple[Results, BaseException | None]:
         sc = self.sc
-        wall0 = time.perf_counter()
+        wall0 = self._wall0 = time.perf_counter()
         error: BaseException | None = None
         if rd is not None:
+            self._init_checkpoints(rd.final)
             self._work = rd.work
             (self._work / "scenario.toml").write_text(dump_scenario(sc))
             self._write_metadata(wall=0.0, complete=False, status="running")
@@ -395,11 +399,14 @@ class Engine:
         finally:
             if bar is not None:
                 bar.close()
-        wall = time.perf_counter() - wall0
+        wall = time.perf_counter() - wall0 + self._wall_before
         return self._results(wall, error), error
 
     def _begin(self) -> None:
         """The fleet onto the road (SUMO started), or a checkpoint's state (a resumed run)."""
+        if self._resume_from is not None:
+            self._restore_checkpoint(self._resume_from)
+            return
         if self.placement is None:
             self.bridge.insert_fleet_evenly(self.sc.fleet.depart_speed)
         else:
@@ -822,6 +829,7 @@ class Engine:
             "requested_duration_s": self.sc.duration,
             "complete": complete,
             "status": status,
+            **({"resumed_from_s": self._resume_from["t"]} if self._resume_from else {}),
         }
 
     def _write_metadata(self, wall: float, complete: bool, status: str) -> None:
@@ -848,7 +856,8 @@ class Engine:
     # ------------------------------------------------------------------ snapshots (issue 18)
     _snapshot_exclude = ("env", "_rundir", "_work", "out_dir", "overwrite", "progress",
                          "_sumo_dir", "_cf", "_cf_suppress", "_step_hook", "_snap_seq",
-                         "_session_tmp")
+                         "_session_tmp", "_resume_from", "_wall_before", "_wall0", "_ck_every",
+                         "_ck_path")
     """Not part of a snapshot: the SimPy environment (restarted from plain state), where the
     run writes, and the snapshot / counterfactual machinery itself."""
 
@@ -860,6 +869,10 @@ class Engine:
         self._step_hook = None  # called after every step with its index (checkpoints)
         self._snap_seq = 0
         self._session_tmp = None
+        self._resume_from: dict[str, Any] | None = None  # a checkpoint to start from
+        self._wall_before = 0.0  # s of wall clock before the checkpoint a run resumed from
+        self._ck_every = 0  # steps between checkpoints (0: none)
+        self._wall0 = 0.0
 
     def snapshot(self) -> dict[str, Any]:
         """The whole co-simulation now, between two steps: SUMO's state (a state file's bytes)
@@ -941,6 +954,48 @@ class Engine:
             self._session_tmp = None
             self._sumo_dir = None
 
+    # -- checkpoints and resumed runs (issue 18)
+    def _init_checkpoints(self, final: Path) -> None:
+        every = float(self.sc.output.checkpoint_every)
+        if every > 0:
+            self._ck_every = max(1, int(round(every / self.sc.step_length)))
+            self._ck_path = checkpoint_path(final)
+            self._step_hook = self._checkpoint_hook
+
+    def _checkpoint_hook(self, k: int) -> None:
+        if (k + 1) % self._ck_every == 0:
+            self.write_checkpoint(self._ck_path)
+
+    def write_checkpoint(self, path: str | Path) -> None:
+        """The whole run now (scenario, snapshot, counterfactual records) to ``path``,
+        atomically (written beside it, then renamed over it)."""
+        import pickle
+
+        from cosim.snapshot import capture
+
+        data = {"kind": "cosim-checkpoint", "version": 1, "scenario": self.sc,
+                "placement": self.placement, "trace_rows": self.trace_rows.tolist(),
+                "t": self.t, "snapshot": self.snapshot(),
+                "cf": capture(self._cf) if self._cf is not None else None,
+                "wall": time.perf_counter() - self._wall0 + self._wall_before}
+        blob = pickle.dumps(data, protocol=pickle.HIGHEST_PROTOCOL)
+
+        def write(p: Path) -> None:
+            with open(p, "wb") as f:
+                f.write(blob)
+                f.flush()
+                os.fsync(f.fileno())
+
+        _write_atomic(Path(path), write)
+
+    def _restore_checkpoint(self, data: dict[str, Any]) -> None:
+        from cosim.snapshot import restore
+
+        self.restore(data["snapshot"])
+        if data.get("cf") is not None and self._cf is not None:
+            restore(self._cf, data["cf"])
+        self._wall_before = float(data.get("wall", 0.0))
+
 
 def _exact_delay(now: float, at: float) -> float:
     """A delay d with now + d == at exactly in floating point (SimPy schedules now + d): a
@@ -970,3 +1025,59 @@ def run(scenario: Scenario, out_dir: str | Path | None = None, progress: bool | 
     """Run ``scenario``; write the outputs to ``out_dir`` when given (a finished run there is
     replaced only with ``overwrite``). Returns :class:`Results`."""
     return Engine(scenario, out_dir=out_dir, progress=progress, overwrite=overwrite).run()
+
+
+# ---------------------------------------------------------------------- resumed runs (issue 18)
+def checkpoint_path(out_dir: str | Path) -> Path:
+    """Where the checkpoints of the run with outputs in ``out_dir`` go: ``.NAME.checkpoint``
+    beside it (outside the run's private directory, which a killed run's successor removes)."""
+    p = Path(out_dir).expanduser().absolute()
+    return p.parent / f".{p.name}.checkpoint"
+
+
+def read_checkpoint(out_dir: str | Path) -> dict[str, Any] | None:
+    """The checkpoint of ``out_dir``'s run, None when there is none."""
+    import pickle
+
+    from cosim.config import ConfigError
+
+    p = checkpoint_path(out_dir)
+    if not p.is_file():
+        return None
+    try:
+        data = pickle.loads(p.read_bytes())
+    except Exception as err:  # noqa: BLE001 - a damaged file: say which
+        raise ConfigError("--resume", str(out_dir), f"its checkpoint {p} cannot be read "
+                          f"({type(err).__name__}: {err})") from err
+    if not isinstance(data, dict) or data.get("kind") != "cosim-checkpoint":
+        raise ConfigError("--resume", str(out_dir), f"{p} is not a cosim checkpoint")
+    return data
+
+
+def resume_engine(out_dir, scenario: Scenario | None = None, **kw) -> Engine:
+    """An :class:`Engine` that continues the killed or interrupted run of ``out_dir`` from its
+    checkpoint (``out_dir``: a path or a :class:`cosim.rundir.RunDir`; ``kw`` as for Engine).
+    With ``scenario``: the checkpoint is used only when it is of that very scenario, else the
+    run starts afresh (a study's runs); without: there must be one."""
+    from cosim.config import ConfigError
+
+    final = out_dir.final if isinstance(out_dir, RunDir) else out_dir
+    data = read_checkpoint(final)
+    if data is None or (scenario is not None and data["scenario"] != scenario):
+        if scenario is None:
+            raise ConfigError("--resume", str(final), f"has no checkpoint to resume from "
+                              f"({checkpoint_path(final).name} beside it; runs write one with "
+                              "[output] checkpoint_every)")
+        return Engine(scenario, out_dir=out_dir, **kw)
+    kw.setdefault("placement", data["placement"])
+    kw.setdefault("trace_rows", data["trace_rows"] or None)
+    e = Engine(data["scenario"], out_dir=out_dir, overwrite=True, **kw)
+    e._resume_from = data
+    return e
+
+
+def resume(out_dir: str | Path, progress: bool | None = False) -> Results:
+    """Continue the run of ``out_dir`` from its checkpoint to its end (``cosim run --resume``);
+    the outputs are those of the run uninterrupted."""
+    return resume_engine(out_dir, progress=progress).run()
+

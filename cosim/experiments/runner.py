@@ -160,15 +160,18 @@ def run_spec(spec: RunSpec, force: bool = False) -> RunRecord:
         return _record_from_dir(spec, "skipped")
     if stop.requested():
         return _not_run(spec, stop.requested())
-    from cosim.engine import Engine, RunIncomplete
+    from cosim.engine import Engine, RunIncomplete, resume_engine
 
     with _SIM_LOCK:
         # the runner decided to run it (not finished, or force): an old run may be replaced
         rd = RunDir(spec.out_dir, overwrite=True, field_name=f"runs/{spec.key}")
         try:
             rd.open()
-            res = Engine(spec.scenario, out_dir=rd, progress=False,
-                         trace_rows=list(spec.trace_rows) or None).run()
+            kw = {"progress": False, "trace_rows": list(spec.trace_rows) or None}
+            # a run that was killed or stopped goes on from its checkpoint (issue 18), when it
+            # has one of this very scenario; force starts afresh
+            res = (Engine(spec.scenario, out_dir=rd, **kw) if force else
+                   resume_engine(rd, spec.scenario, **kw)).run()
         except Exception as err:  # noqa: BLE001 - reported, the other runs go on
             tb = traceback.format_exception_only(type(err), err)
             cause = getattr(err, "cause", None)

@@ -59,6 +59,9 @@ class _BranchDone(Exception):
 class Counterfactuals:
     """The engine's counterfactual bookkeeping (``engine._cf``); see the module docstring."""
 
+    _snapshot_exclude = ("e", "_pre", "branching", "_branch_w")
+    """a checkpoint keeps the records and counters (cosim.snapshot), not the engine"""
+
     def __init__(self, engine: Engine):
         from cosim.config import ConfigError
 

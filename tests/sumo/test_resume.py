@@ -1,0 +1,109 @@
+"""Resumable runs (issue 18): a run killed with SIGKILL at a random point, resumed from its
+checkpoint, ends with the same bytes as the run uninterrupted; a study's interrupted run goes
+on from its checkpoint.
+
+The scenario is the snapshot test's (dil, CAMP, 3 % distraction, free-flow glances, seed 2: a
+crash at 105 s and re-insertions before 130 s), with a checkpoint every 5 simulated seconds.
+"""
+
+import json
+import os
+import pickle
+import random
+import signal
+import subprocess
+import sys
+import threading
+import time
+
+import pytest
+
+from cosim import stop
+from cosim.config import ConfigError
+from cosim.engine import checkpoint_path, resume, run
+from cosim.experiments.runner import RunSpec, run_spec
+from cosim.scenario import load_scenario
+
+pytestmark = pytest.mark.sumo
+
+OV = {"mode": "dil", "fcw.algorithm": "camp", "seed": 2, "duration": 130.0,
+      "driver.glance_model": "free_flow", "driver.glance_duration": "exponential",
+      "output.checkpoint_every": 5.0, "output.progress": False}
+FILES = ("collisions.parquet", "warnings.parquet", "vehicles.parquet")
+
+
+def same_outputs(a, b):
+    for name in FILES:
+        assert (a / name).read_bytes() == (b / name).read_bytes(), name
+    sa, sb = (json.loads((d / "summary.json").read_text()) for d in (a, b))
+    for k in ("wall_time_s", "real_time_factor"):  # the wall clock's
+        sa.pop(k)
+        sb.pop(k)
+    assert sa == sb
+
+
+@pytest.fixture(scope="module")
+def reference(tmp_path_factory):
+    out = tmp_path_factory.mktemp("ref") / "run"
+    res = run(load_scenario(overrides=OV), out_dir=out)
+    assert res.complete and len(res.collisions) >= 1 and res.summary["reinserted"] >= 1
+    assert not checkpoint_path(out).exists()  # a finished run leaves no checkpoint
+    return out
+
+
+def test_sigkill_at_a_random_point_then_resume_gives_the_same_bytes(reference, tmp_path):
+    out = tmp_path / "killed"
+    code = ("from cosim.engine import run; from cosim.scenario import load_scenario; "
+            f"run(load_scenario(overrides={OV!r}), out_dir={str(out)!r})")
+    proc = subprocess.Popen([sys.executable, "-c", code])
+    ck = checkpoint_path(out)
+    deadline = time.monotonic() + 120
+    while not ck.exists() and proc.poll() is None and time.monotonic() < deadline:
+        time.sleep(0.01)
+    delay = random.uniform(0.0, 2.0)
+    print(f"SIGKILL {delay:.2f} s after the first checkpoint")
+    time.sleep(delay)
+    os.kill(proc.pid, signal.SIGKILL)
+    proc.wait()
+    assert proc.returncode == -signal.SIGKILL, "the run ended before the kill: retry"
+    t_ck = pickle.loads(ck.read_bytes())["t"]
+    assert 0 < t_ck < OV["duration"]
+    res = resume(out)
+    assert res.complete and res.metadata["resumed_from_s"] == t_ck
+    same_outputs(reference, out)
+    assert not ck.exists()
+
+
+def test_resume_without_a_checkpoint_is_refused(tmp_path):
+    with pytest.raises(ConfigError, match="no checkpoint"):
+        resume(tmp_path / "nothing")
+    bad = checkpoint_path(tmp_path / "broken")
+    bad.write_bytes(b"not a pickle")
+    with pytest.raises(ConfigError, match="cannot be read"):
+        resume(tmp_path / "broken")
+
+
+def test_a_study_run_that_was_stopped_goes_on_from_its_checkpoint(reference, tmp_path):
+    sc = load_scenario(overrides=OV)
+    spec = RunSpec("camp", sc, tmp_path / "runs" / "camp-seed2")
+    ck = checkpoint_path(spec.out_dir)
+
+    def stop_after_a_checkpoint():
+        while not ck.exists():
+            time.sleep(0.01)
+        time.sleep(0.3)
+        stop.request("test")
+
+    th = threading.Thread(target=stop_after_a_checkpoint, daemon=True)
+    th.start()
+    try:
+        rec = run_spec(spec)
+    finally:
+        th.join(timeout=60)
+        stop.reset()
+    assert rec.status == "interrupted" and ck.exists()
+    again = run_spec(spec)
+    assert again.status == "done" and again.complete
+    meta = json.loads((spec.out_dir / "metadata.json").read_text())
+    assert meta["resumed_from_s"] > 0
+    same_outputs(reference, spec.out_dir)
