@@ -32,6 +32,10 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.add_argument("--force", "--overwrite", action="store_true", dest="force",
                    help="replace a finished run in --out (only once the new run has results)")
+    p.add_argument("--resume", metavar="DIR",
+                   help="continue the killed or stopped run of DIR from its checkpoint "
+                        "(written with --set output.checkpoint_every=SECONDS); it ends with the "
+                        "outputs of the run uninterrupted")
     p.set_defaults(func=cmd_run)
     p = sub.add_parser("status", help="what run directories hold: complete, interrupted, "
                                       "failed, running, abandoned")

@@ -30,6 +30,9 @@ def add_scenario_options(p: argparse.ArgumentParser, mode: bool = True,
     p.add_argument("--net", help="a SUMO .net.xml (or a shipped network name)")
     p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
                    help="any scenario field, e.g. --set radio.per=0.5 (TOML value syntax)")
+    p.add_argument("--counterfactual", action="store_true",
+                   help="also the counterfactual outcome of every warning (would the host have "
+                        "crashed without it?): fcw.counterfactual = true, docs/counterfactual.md")
 
 
 def add_run_options(p: argparse.ArgumentParser) -> None:
@@ -48,6 +51,8 @@ def overrides_from_args(args: argparse.Namespace) -> dict[str, Any]:
         value = getattr(args, name, None)
         if value is not None:
             ov[key] = value
+    if getattr(args, "counterfactual", False):
+        ov["fcw.counterfactual"] = True
     if "fleet.vehicles" in ov:
         # exact class counts belong to a fleet size: a different size samples the classes freely
         ov.setdefault("population.exact_counts", [])

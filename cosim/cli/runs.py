@@ -14,20 +14,40 @@ from cosim.cli.options import EXIT_INCOMPLETE, overrides_from_args
 def cmd_run(args: argparse.Namespace) -> int:
     from cosim.engine import run
 
+    if getattr(args, "resume", None):
+        return _resume(args)
     return run_and_report(args, lambda sc, out: run(sc, out_dir=out, progress=not args.quiet))
 
 
-def run_and_report(args: argparse.Namespace, run_fn) -> int:
+def _resume(args: argparse.Namespace) -> int:
+    """``cosim run --resume DIR``: the scenario is the checkpoint's (issue 18)."""
+    from cosim.config import ConfigError
+    from cosim.engine import read_checkpoint, resume_engine
+
+    if args.scenario or overrides_from_args(args):
+        raise ConfigError("--resume", args.resume, "takes the scenario from the checkpoint: "
+                          "give no scenario file or overrides with it")
+    data = read_checkpoint(args.resume)
+    if data is None:
+        resume_engine(args.resume)  # raises: no checkpoint (one line, exit 2)
+    args.out, args.force = args.resume, True  # the stopped run there is replaced
+    return run_and_report(args, lambda sc, rd: resume_engine(rd, progress=not args.quiet).run(),
+                          scenario=data["scenario"])
+
+
+def run_and_report(args: argparse.Namespace, run_fn, scenario=None) -> int:
     """Load the scenario from ``args``, check everything (scenario, network, ``--out``) before
     anything is written, take ``--out`` (:class:`cosim.rundir.RunDir`: locked, written
     privately, moved into place at the end), run ``run_fn(scenario, rundir) -> Results``, print
-    the summary (and the study table); a stopped run keeps its partial results (exit code 3)."""
+    the summary (and the study table); a stopped run keeps its partial results (exit code 3).
+    ``scenario``: this one instead of the one ``args`` name (a resumed run's)."""
     from cosim import stop
     from cosim.engine import RunIncomplete
     from cosim.rundir import RunDir, preflight
     from cosim.scenario import load_scenario
 
-    sc = load_scenario(args.scenario, overrides_from_args(args))
+    sc = scenario if scenario is not None else load_scenario(args.scenario,
+                                                             overrides_from_args(args))
     force = bool(getattr(args, "force", False))
     preflight(sc, args.out, overwrite=force)
     rd = RunDir(args.out, overwrite=force).open()

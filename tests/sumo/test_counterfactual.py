@@ -132,3 +132,21 @@ def test_shadow_mode_has_no_branches():
     assert w["cf_outcome"] == "unavoidable"  # the warning changes nothing: it crashes anyway
     assert res.summary["counterfactual"]["branches"] == 0
     assert np.all(res.warnings["cf_branch_steps"] == 0)
+
+
+def test_cosim_run_counterfactual_on_the_command_line(tmp_path):
+    import subprocess
+    import sys
+
+    out = tmp_path / "run"
+    cmd = [sys.executable, "-m", "cosim.cli", "run", "--quiet", "--duration", "40",
+           "--fcw", "camp", "--counterfactual", "--out", str(out)]
+    done = subprocess.run(cmd, capture_output=True, text=True)
+    assert done.returncode == 0, done.stderr
+    w = pd.read_parquet(out / "warnings.parquet")
+    assert len(w) > 0 and w["cf_outcome"].notna().all()
+    assert set(w["cf_outcome"].astype(str)) <= {"prevented", "unavoidable", "unneeded",
+                                                "induced", "censored"}
+    bad = subprocess.run([*cmd[:-2], "--fcw", "none", "--out", str(tmp_path / "x")],
+                         capture_output=True, text=True)
+    assert bad.returncode == 2 and "fcw.counterfactual" in bad.stderr

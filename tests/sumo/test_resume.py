@@ -51,11 +51,15 @@ def reference(tmp_path_factory):
     return out
 
 
+def cosim(*args):
+    return [sys.executable, "-m", "cosim.cli", *args]
+
+
 def test_sigkill_at_a_random_point_then_resume_gives_the_same_bytes(reference, tmp_path):
     out = tmp_path / "killed"
-    code = ("from cosim.engine import run; from cosim.scenario import load_scenario; "
-            f"run(load_scenario(overrides={OV!r}), out_dir={str(out)!r})")
-    proc = subprocess.Popen([sys.executable, "-c", code])
+    sets = [x for k, v in OV.items() if k != "output.progress"
+            for x in ("--set", f"{k}={str(v).lower() if isinstance(v, bool) else v}")]
+    proc = subprocess.Popen(cosim("run", "--quiet", "--out", str(out), *sets))
     ck = checkpoint_path(out)
     deadline = time.monotonic() + 120
     while not ck.exists() and proc.poll() is None and time.monotonic() < deadline:
@@ -68,10 +72,15 @@ def test_sigkill_at_a_random_point_then_resume_gives_the_same_bytes(reference, t
     assert proc.returncode == -signal.SIGKILL, "the run ended before the kill: retry"
     t_ck = pickle.loads(ck.read_bytes())["t"]
     assert 0 < t_ck < OV["duration"]
-    res = resume(out)
-    assert res.complete and res.metadata["resumed_from_s"] == t_ck
+    done = subprocess.run(cosim("run", "--quiet", "--resume", str(out)), capture_output=True,
+                          text=True)
+    assert done.returncode == 0, done.stderr
+    meta = json.loads((out / "metadata.json").read_text())
+    assert meta["complete"] and meta["resumed_from_s"] == t_ck
     same_outputs(reference, out)
     assert not ck.exists()
+    again = subprocess.run(cosim("run", "--resume", str(out)), capture_output=True, text=True)
+    assert again.returncode == 2 and "no checkpoint" in again.stderr  # nothing left to resume
 
 
 def test_resume_without_a_checkpoint_is_refused(tmp_path):
