@@ -52,6 +52,7 @@ from cosim.experiments.runner import (
     run_specs,
 )
 from cosim.metrics import CAUSES, CLASSES, HeadwayHistogram, summary_tables, warning_stats
+from cosim.metrics.warning_log import with_class_column
 from cosim.scenario import Scenario, load_scenario
 
 STUDY_ALGORITHMS = ("none", "camp", "nhtsa-early", "nhtsa-intermediate", "nhtsa-imminent")
@@ -104,7 +105,8 @@ def run_table(collisions: pd.DataFrame, warnings: pd.DataFrame,
         c["at_fault_class"] = c.get("at_fault_class", c["collider_class"])
         pile = c["pile_up"].astype(bool) if "pile_up" in c else False
         c["cause"] = np.where(pile, "pile-up", "other")
-    w = warnings if warnings is not None and len(warnings) and "cls" in warnings else None
+    warnings = with_class_column(warnings)
+    w = warnings if warnings is not None and len(warnings) and "class" in warnings else None
     df, _ = summary_tables(c, w, class_counts)
     return df
 
@@ -203,7 +205,8 @@ censored) warnings (NaN without any)"""
 def counterfactual_rows(warnings: pd.DataFrame) -> list[tuple[str, str, float]]:
     """(class, metric, value) rows of :data:`CF_METRICS` for one run's warnings."""
     out = []
-    cls = warnings["cls"].astype(str)
+    warnings = with_class_column(warnings)
+    cls = warnings["class"].astype(str)
     for c in (*CLASSES, "total"):
         w = warnings if c == "total" else warnings[cls == c]
         o = w["cf_outcome"].astype(str)

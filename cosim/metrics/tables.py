@@ -21,6 +21,7 @@ import pandas as pd
 
 from cosim.metrics.collisions import CAUSES
 from cosim.metrics.histogram import CLASSES
+from cosim.metrics.warning_log import with_class_column
 
 _CAUSE_COLS = {c: "coll_" + c.replace("-", "_") for c in (*CAUSES, "other")}
 
@@ -44,7 +45,7 @@ def summary_tables(collisions: pd.DataFrame | None, warnings: pd.DataFrame | Non
     ----------
     collisions : DataFrame from :func:`attribute_collisions` (columns at_fault_class, cause),
         or None / empty
-    warnings : DataFrame from :meth:`WarningLog.frame` (columns cls, positive), or None / empty
+    warnings : DataFrame from :meth:`WarningLog.frame` (columns class, positive), or None / empty
     n_by_class : mapping class -> number of drivers, or (K,) counts in ``classes`` order
     classes : class names (row order)
     title : first line of the text (default: names the algorithm(s) found in ``warnings``)
@@ -71,8 +72,9 @@ def summary_tables(collisions: pd.DataFrame | None, warnings: pd.DataFrame | Non
             df.loc[c, "collisions"] = int(m.sum())
             for k, col in _CAUSE_COLS.items():
                 df.loc[c, col] = int((m & (cause == k)).sum())
+    warnings = with_class_column(warnings)
     if warnings is not None and len(warnings):
-        cls = warnings["cls"].astype(str)
+        cls = warnings["class"].astype(str)
         pos = warnings["positive"].to_numpy(dtype=bool)
         for c in classes:
             m = (cls == c).to_numpy()
@@ -147,7 +149,7 @@ def ecdf(values) -> tuple[np.ndarray, np.ndarray]:
 _STAT_COLS = ("ttc_v2v", "thw_v2v", "ttc_true", "thw_true")
 
 
-def warning_stats(warnings: pd.DataFrame, by: Sequence[str] = ("algorithm", "cls")
+def warning_stats(warnings: pd.DataFrame, by: Sequence[str] = ("algorithm", "class")
                   ) -> pd.DataFrame:
     """TTC and time-headway statistics at the warnings, per group and over all classes.
 
@@ -161,7 +163,7 @@ def warning_stats(warnings: pd.DataFrame, by: Sequence[str] = ("algorithm", "cls
     if warnings is None or len(warnings) == 0:
         return pd.DataFrame(columns=cols, index=pd.MultiIndex.from_arrays(
             [[] for _ in by], names=by))
-    w = warnings.copy()
+    w = with_class_column(warnings).copy()
     for b in by:
         w[b] = w[b].astype(str)
 
@@ -182,14 +184,14 @@ def warning_stats(warnings: pd.DataFrame, by: Sequence[str] = ("algorithm", "cls
     parts = []
     for key, g in w.groupby(by, sort=True):
         parts.append((key if isinstance(key, tuple) else (key,), stats(g)))
-    if "cls" in by and len(by) > 1:
-        rest = [b for b in by if b != "cls"]
+    if "class" in by and len(by) > 1:
+        rest = [b for b in by if b != "class"]
         for key, g in w.groupby(rest, sort=True):
             key = key if isinstance(key, tuple) else (key,)
             full = []
             it = iter(key)
             for b in by:
-                full.append("all" if b == "cls" else next(it))
+                full.append("all" if b == "class" else next(it))
             parts.append((tuple(full), stats(g)))
     idx = pd.MultiIndex.from_tuples([k for k, _ in parts], names=by)
     out = pd.DataFrame([s for _, s in parts], index=idx)[cols]

@@ -264,13 +264,13 @@ class WarningLog:
         self._censored[ids] = censored
 
     def _static(self) -> dict[str, np.ndarray]:
-        """(n,) object columns algorithm, cls (names), host_id from the chunks given to add."""
+        """(n,) object columns algorithm, class (names), host_id from the chunks given to add."""
         names = np.asarray(self.classes, dtype=object)
-        cols: dict[str, list[np.ndarray]] = {"algorithm": [], "cls": [], "host_id": []}
+        cols: dict[str, list[np.ndarray]] = {"algorithm": [], "class": [], "host_id": []}
         for k, algorithm, c, host_ids in self._chunks:
             if c.dtype.kind in "iu":
                 c = names[c]
-            for key, x in (("algorithm", algorithm), ("cls", c), ("host_id", host_ids)):
+            for key, x in (("algorithm", algorithm), ("class", c), ("host_id", host_ids)):
                 cols[key].append(np.broadcast_to(np.asarray(x, dtype=object), (k,)))
         return {key: np.concatenate(v) if v else np.zeros(0, dtype=object)
                 for key, v in cols.items()}
@@ -279,7 +279,7 @@ class WarningLog:
     def frame(self) -> pd.DataFrame:
         """All warnings so far, one row each (the content of warnings.parquet).
 
-        Columns: id, time (s), host (row), host_id, algorithm, cls, ttc_v2v, thw_v2v, ttc_true,
+        Columns: id, time (s), host (row), host_id, algorithm, class, ttc_v2v, thw_v2v, ttc_true,
         thw_true (s), min_ttc_true (s, over the window), t_min_ttc (s), outcome
         (open/positive/false/collision), positive (bool), collided (bool), censored (bool),
         closed_at (s).
@@ -294,7 +294,7 @@ class WarningLog:
             "host": self._host[:n].copy(),
             "host_id": st["host_id"].astype(object),
             "algorithm": pd.Series(st["algorithm"], dtype="string"),
-            "cls": pd.Series(st["cls"], dtype="string"),
+            "class": pd.Series(st["class"], dtype="string"),
             "ttc_v2v": f[_TTC_V].copy(),
             "thw_v2v": f[_THW_V].copy(),
             "ttc_true": f[_TTC_T].copy(),
@@ -307,3 +307,11 @@ class WarningLog:
             "censored": self._censored[:n].copy(),
             "closed_at": f[_CLOSED].copy(),
         })
+
+
+def with_class_column(warnings: pd.DataFrame | None) -> pd.DataFrame | None:
+    """``warnings`` with the host's class in ``class``: warnings.parquet of runs written before
+    issue 16 called it ``cls`` (a resumed study mixes both)."""
+    if warnings is not None and "cls" in warnings.columns and "class" not in warnings.columns:
+        return warnings.rename(columns={"cls": "class"})
+    return warnings

@@ -46,10 +46,12 @@ def test_run_table_uses_attribution_and_falls_back_without_it():
     col = pd.DataFrame({"collider_class": ["aggressive", "normal"], "pile_up": [False, True],
                         "at_fault_class": ["aggressive", "conservative"],
                         "cause": ["distraction", "pile-up"]})
-    warn = pd.DataFrame({"cls": ["normal", "normal", "aggressive"], "positive": [True, False, False],
-                         "algorithm": ["camp"] * 3})
+    warn = pd.DataFrame({"class": ["normal", "normal", "aggressive"],
+                         "positive": [True, False, False], "algorithm": ["camp"] * 3})
     counts = {"aggressive": 1, "normal": 2, "conservative": 3}
     t = run_table(col, warn, counts)
+    # warnings.parquet of runs written before issue 16 named the column "cls"
+    pd.testing.assert_frame_equal(run_table(col, warn.rename(columns={"class": "cls"}), counts), t)
     assert t.loc["aggressive", "coll_distraction"] == 1
     assert t.loc["conservative", "coll_pile_up"] == 1
     assert t.loc["normal", "warnings"] == 2

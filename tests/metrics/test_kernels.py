@@ -232,7 +232,7 @@ def test_warning_log_add_validates_and_copies_inputs(backend):
     x[:] = 7.0
     df = log.frame()
     assert df["host"].tolist() == [1, 2]
-    assert df["cls"].tolist() == ["aggressive", "conservative"]
+    assert df["class"].tolist() == ["aggressive", "conservative"]
     assert df["ttc_true"].iloc[0] == 1.0 and np.isnan(df["ttc_true"].iloc[1])
     assert df["t_min_ttc"].iloc[0] == 0.5 and np.isnan(df["t_min_ttc"].iloc[1])
     for _ in range(100):  # growth past the initial capacity keeps the data

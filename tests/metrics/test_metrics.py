@@ -140,7 +140,7 @@ def test_warning_log_classification():
     assert f["min_ttc_true"].tolist() == [1.2, 5.0, 2.0]
     assert f["t_min_ttc"].iloc[0] == pytest.approx(1.0)
     assert f["closed_at"].tolist() == pytest.approx([3.0, 2.0, 3.0])
-    assert f["cls"].tolist() == list(CLASSES)
+    assert f["class"].tolist() == list(CLASSES)
     assert not f["censored"].any()
 
 
