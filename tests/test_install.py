@@ -12,8 +12,8 @@ environment only (asserted), and nothing of the checkout is on its path (it runs
 directory of its own, without ``$COSIM_NGSIM_DIR``).
 
 There the ``cosim`` console script runs ``cosim run --duration 60`` (the packaged paper study
-on the shipped ring, by name) and ``cosim ngsim analyze`` on a shipped NGSIM extraction given
-by its bare name. The installed copy compiles its kernels afresh (its own numba cache): about a
+on the shipped ring, by name; being the installation's first run, it says that it compiles
+the kernels) and ``cosim ngsim analyze`` on a shipped NGSIM extraction given by its bare name. The installed copy compiles its kernels afresh (its own numba cache): about a
 minute in all.
 """
 
@@ -85,6 +85,8 @@ def test_cosim_run_60_s_on_the_shipped_ring(installed):
     r = sh([str(venv / "bin" / "cosim"), "run", "--duration", "60", "--out", str(out),
             "--quiet"], work, env)
     assert "60.0 s simulated" in r.stdout
+    # a fresh installation has no compiled kernels: the first run says it compiles them
+    assert "compiling the simulation kernels (numba) once" in r.stderr
     meta = json.loads((out / "metadata.json").read_text())
     assert meta["complete"] is True
     assert Path(meta["network"]).resolve().is_relative_to(venv.resolve())

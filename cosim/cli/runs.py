@@ -9,6 +9,7 @@ import sys
 from typing import Any
 
 from cosim.cli.options import EXIT_INCOMPLETE, overrides_from_args
+from cosim.compiled import compile_notice
 
 
 def cmd_run(args: argparse.Namespace) -> int:
@@ -55,6 +56,7 @@ def run_and_report(args: argparse.Namespace, run_fn, scenario=None) -> int:
         print(f"cosim: {args.out}: removed what a run that died left ({a})", file=sys.stderr)
     try:
         stop.check()  # a signal during the checks: nothing started
+        compile_notice()  # the first run compiles the kernels: say so rather than look hung
         res = run_fn(sc, rd)
     except stop.Interrupted as err:
         print(f"cosim: interrupted ({err.reason}) before the run started; nothing written",
