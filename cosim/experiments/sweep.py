@@ -18,8 +18,9 @@ Sweep file format (every key optional)::
     name = "fast-reaction"     # optional configuration name
     "driver.reaction_time" = 1.0
 
-Keys are dotted scenario fields (``radio.per``, ``driver.reaction_time``, ``population.
-distracted_fraction``...; ``seed`` too). A nested table (``[grid.radio] per = [...]``) means the
+Keys are dotted scenario fields (``radio.per``, ``driver.reaction_time``,
+``driver.distracted_fraction``...; ``seed`` too; every field: docs/scenario.md). A complete
+example: ``examples/sweep.toml``. A nested table (``[grid.radio] per = [...]``) means the
 same as the dotted key. The configurations are ``runs x grid`` (every ``[[runs]]`` entry combined
 with every grid point; without ``[[runs]]`` the grid alone; with neither, one configuration).
 ``set`` applies first, then the run's entries, then the grid point. If ``seed`` is a grid key,

@@ -90,3 +90,33 @@ def test_two_configurations_with_one_directory_are_refused(tmp_path):
     sw = parse_sweep({"runs": [{"name": "a", "radio.per": 0.1}, {"name": "a", "radio.per": 0.2}]})
     with pytest.raises(ConfigError, match="two runs would write"):
         build_specs(sw, tmp_path)
+
+
+def test_shipped_sweep_examples_load_and_validate(tmp_path):
+    """examples/sweep.toml (the format's example) and the sensitivity sweep build and validate
+    every run (keys that exist, values in range) without running anything."""
+    from pathlib import Path
+
+    examples = Path(__file__).resolve().parents[2] / "examples"
+    specs = build_specs(load_sweep(examples / "sweep.toml"), tmp_path / "a")
+    assert len(specs) == 3 * 2 * 2 * 2
+    fast = [s for s in specs if s.key.startswith("fast-reaction")]
+    assert fast and all(s.scenario.driver.reaction_time == 1.0 for s in fast)
+    assert {s.scenario.radio.per for s in specs} == {0.1, 0.3, 0.5}
+    assert build_specs(load_sweep(examples / "sensitivity_human_factors.toml"), tmp_path / "b")
+
+
+def test_the_format_docstrings_keys_exist():
+    """Every dotted key the sweep docstring names is a scenario field."""
+    import re
+
+    from cosim.experiments import sweep
+    from cosim.scenario import load_scenario
+
+    keys = set(re.findall(r"``((?:radio|driver|population|fcw|fleet)\.\w+)``", sweep.__doc__))
+    keys |= set(re.findall(r'"((?:radio|driver|fleet|fcw)\.\w+)" =', sweep.__doc__))
+    assert "driver.distracted_fraction" in keys
+    values = {"radio.per": 0.3, "driver.reaction_time": 1.0, "driver.distracted_fraction": 0.03,
+              "fleet.vehicles": 150, "fcw.algorithm": "camp"}
+    for k in keys:
+        load_scenario(None, {k: values[k]})  # ConfigError for a key that does not exist
