@@ -27,8 +27,10 @@ test: $(STAMP)
 lint: $(STAMP)
 	$(BIN)/ruff check cosim tests benchmarks
 
+# wall time per step of plain SUMO, cfm and dil (ratios measured in the same invocation);
+# the per-stage benchmarks are benchmarks/bench_*.py and benchmarks/profile_step.py
 bench: $(STAMP)
-	$(BIN)/python benchmarks/run_all.py
+	$(BIN)/python benchmarks/bench_modes.py --duration 900 --modes cfm,dil,dil+camp
 
 clean:
 	rm -rf $(VENV) runs build *.egg-info

@@ -86,7 +86,8 @@ class NhtsaParams:
     threshold_base: float = 2.0
     """m: constant part of the alert threshold d_th = threshold_base + lookahead * v_F"""
     lookahead: float = 0.1
-    """s: look-ahead of the threshold, the distance covered before the next 0.1 s cycle"""
+    """s: look-ahead of the threshold, the distance covered before the next cycle (0.1 s, the
+    algorithm's own; it does not follow ``[fcw] period``)"""
 
     def __post_init__(self) -> None:
         check_range("decel", self.decel, 0.0, 30.0, lo_open=True)
@@ -259,9 +260,9 @@ class FcwParams:
     realert: bool = False
     """False (default): an alert episode is one warning and alerts its driver once; a driver
     responding to it (alert pending or braking) is not re-alerted and stays in that episode, so
-    its own flickering alert starts no new warning. True: the rule before issue 14, every 0.1 s
-    alert cycle alerts the driver again (measured then: an alerting host re-alerted every
-    0.1 s, one host with 477 warnings in 90 min)"""
+    its own flickering alert starts no new warning. True: the rule before issue 14, every alert
+    cycle (``period``) alerts the driver again (measured then, at the default 0.1 s: an alerting
+    host re-alerted every cycle, one host with 477 warnings in 90 min)"""
     driver_response: bool = True
     """False: shadow mode. Warnings are computed, logged and classified, but the drivers are not
     alerted (how production FCW systems are evaluated in naturalistic driving studies; it also
