@@ -39,6 +39,7 @@ from cosim.engine_kernel import (
 )
 from cosim.fcw import host_alerts, rear_range
 from cosim.metrics import headway_and_ttc
+from cosim.metrics.collisions import ROAD_COLUMNS
 from cosim.rundir import RunDir
 from cosim.scenario import Scenario, dump_scenario, validate_network
 from cosim.sumo_bridge import Aftermath, DriverType, SumoBridge, sumo_version
@@ -151,6 +152,7 @@ class Engine:
         self.fused = True
         self._init_snapshots()
         self.road = None  # the driver's road perception (dil, networks beyond the ring)
+        self._junction_window = float(scenario.attribution.junction_window)
         if scenario.mode == "dil":
             self._init_dil()
         self._init_observers()
@@ -335,6 +337,9 @@ class Engine:
                 "collider_delta_v": ev.collider_delta_v, "victim_delta_v": ev.victim_delta_v,
                 "collider_slide": ev.collider_slide, "victim_slide": ev.victim_slide,
             })
+            if self.road is not None:  # entered the junction on red / without right of way
+                self.crash_rows[-1].update(
+                    self.road.crash_context(i, j, self.t, self._junction_window))
             self._crash_events.append(ev)
         self._collided_now = np.asarray(rows, np.int64)
         if self.fcw_on:
@@ -750,7 +755,9 @@ class Engine:
         from cosim.metrics import attribute_collisions, summary_tables
 
         self._finish_crash_rows()
-        raw = pd.DataFrame(self.crash_rows, columns=COLLISION_COLUMNS)
+        cols = COLLISION_COLUMNS + (list(ROAD_COLUMNS) if self.road is not None
+                                    else [])
+        raw = pd.DataFrame(self.crash_rows, columns=cols)
         collisions = attribute_collisions(raw, sc.attribution)
         self.warnings.close(self.t)
         warnings = self.warnings.frame()

@@ -36,6 +36,20 @@ Factors (all reported as bool columns ``f_<cause>``, several can hold at once):
 - ``aggressive-driving``: the collider was attentive and its headway before the crash was below
   ``short_headway``.
 
+On networks where the driver perceives the road (dil, :mod:`cosim.sumo_bridge.road`) the engine
+adds four columns, ``collider_ran_red``, ``victim_ran_red``, ``collider_failed_yield`` and
+``victim_failed_yield`` (bool: that vehicle entered the junction on red, or on a link that must
+yield while a foe was due, within ``junction_window`` s before the crash), and two more factors
+(:data:`ROAD_CAUSES`):
+
+- ``red-light-running``: either vehicle entered the junction on red;
+- ``failure-to-yield``: either vehicle entered a yield link while a foe was due.
+
+They rank right after pile-up (they describe the kind of crash whatever the follower did), and the
+driver at fault is the one who ran the light or did not yield (in a junction crash SUMO's
+collider and victim are not follower and leader). Without those columns (the ring) the table is
+what it always was.
+
 The ``cause`` is the first factor that holds in ``priority`` (default: pile-up, cut-in,
 distraction, leader-hard-braking, aggressive-driving), else ``other``. Rationale of the default
 order: pile-up and cut-in describe the kind of crash whatever the follower did; among the human
@@ -64,6 +78,11 @@ from cosim.metrics.histogram import CLASSES
 
 CAUSES = ("pile-up", "cut-in", "distraction", "leader-hard-braking", "aggressive-driving")
 """the attributable causes; ``other`` when none holds"""
+ROAD_CAUSES = ("red-light-running", "failure-to-yield")
+"""the causes on networks where the driver perceives the road (with the engine's road columns)"""
+ROAD_COLUMNS = ("collider_ran_red", "victim_ran_red", "collider_failed_yield",
+                "victim_failed_yield")
+"""the collision columns the road causes are computed from"""
 
 
 @dataclass(frozen=True)
@@ -79,7 +98,11 @@ class AttributionParams:
     cut_in_fault: Literal["cutter", "follower"] = "cutter"
     """who is at fault in a cut-in crash"""
     priority: tuple[str, ...] = CAUSES
-    """order in which the factors decide the cause"""
+    """order in which the factors decide the cause (the road causes, where they apply, go right
+    after pile-up unless listed here)"""
+    junction_window: float = 5.0
+    """s: a crash this soon after a vehicle entered a junction on red or without right of way is
+    that vehicle's (ours: crossing a 10-30 m junction at 5-15 m/s takes 1-5 s)"""
 
     def __post_init__(self) -> None:
         check_range("hard_brake_decel", self.hard_brake_decel, 0.0, 30.0, lo_open=True)
@@ -87,9 +110,11 @@ class AttributionParams:
         check_range("cut_in_window", self.cut_in_window, 0.0, 600.0)
         check(self.cut_in_fault in ("cutter", "follower"), "cut_in_fault", self.cut_in_fault,
               "must be 'cutter' or 'follower'")
-        check(len(set(self.priority)) == len(self.priority) and set(self.priority) <= set(CAUSES),
+        known = (*CAUSES, *ROAD_CAUSES)
+        check(len(set(self.priority)) == len(self.priority) and set(self.priority) <= set(known),
               "priority", list(self.priority),
-              "must be distinct causes from: " + ", ".join(CAUSES))
+              "must be distinct causes from: " + ", ".join(known))
+        check_range("junction_window", self.junction_window, 0.0, 600.0)
 
 
 def _col(df: pd.DataFrame, name: str, default=None, dtype=float) -> np.ndarray:
@@ -155,17 +180,33 @@ def attribute_collisions(events: pd.DataFrame, params: AttributionParams | None 
             "leader-hard-braking": (accel <= -p.hard_brake_decel) | v_emerg,
             "aggressive-driving": ~distracted & (thw < p.short_headway),
         }
-    conds = [factors[c] for c in p.priority]
-    cause = np.select(conds, list(p.priority), default="other") if conds else np.full(n, "other")
+    priority = list(p.priority)
+    road = all(c in events.columns for c in ROAD_COLUMNS)
+    if road:
+        ran_c, ran_v, yld_c, yld_v = (_col(events, c, dtype=bool) for c in ROAD_COLUMNS)
+        factors["red-light-running"] = ran_c | ran_v
+        factors["failure-to-yield"] = yld_c | yld_v
+        at = priority.index("pile-up") + 1 if "pile-up" in priority else 0
+        for c in reversed(ROAD_CAUSES):
+            if c not in priority:
+                priority.insert(at, c)
+    else:
+        priority = [c for c in priority if c not in ROAD_CAUSES]
+    conds = [factors[c] for c in priority]
+    cause = np.select(conds, priority, default="other") if conds else np.full(n, "other")
     cause = np.asarray(cause, dtype=object)
     blame_victim = (cause == "cut-in") & (p.cut_in_fault == "cutter")
+    if road:  # the one who ran the light or did not yield
+        blame_victim |= (cause == "red-light-running") & ran_v & ~ran_c
+        blame_victim |= (cause == "failure-to-yield") & yld_v & ~yld_c
     collider = events["collider"].to_numpy()
     victim = events["victim"].to_numpy()
     coll_cls = _class_names(events["collider_class"].to_numpy(), classes)
     if blame_victim.any():
         if "victim_class" not in events.columns:
-            raise KeyError("collision table needs a column 'victim_class' when a cut-in crash "
-                           "blames the vehicle that cut in (cut_in_fault = 'cutter')")
+            raise KeyError("collision table needs a column 'victim_class' when a crash blames "
+                           "the victim (a cut-in with cut_in_fault = 'cutter', a red light or "
+                           "a failure to yield)")
         vic_cls = _class_names(events["victim_class"].to_numpy(), classes)
     else:
         vic_cls = coll_cls
@@ -173,6 +214,6 @@ def attribute_collisions(events: pd.DataFrame, params: AttributionParams | None 
     out["at_fault_class"] = pd.Series(np.where(blame_victim, vic_cls, coll_cls),
                                       index=out.index, dtype="string")
     out["cause"] = pd.Series(cause, index=out.index, dtype="string")
-    for c in CAUSES:
+    for c in (*CAUSES, *ROAD_CAUSES) if road else CAUSES:
         out["f_" + c.replace("-", "_")] = factors[c]
     return out

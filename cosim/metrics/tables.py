@@ -19,11 +19,20 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
-from cosim.metrics.collisions import CAUSES
+from cosim.metrics.collisions import CAUSES, ROAD_CAUSES
 from cosim.metrics.histogram import CLASSES
 from cosim.metrics.warning_log import with_class_column
 
 _CAUSE_COLS = {c: "coll_" + c.replace("-", "_") for c in (*CAUSES, "other")}
+_ROAD_CAUSE_COLS = {c: "coll_" + c.replace("-", "_") for c in ROAD_CAUSES}
+
+
+def _cause_cols(collisions: pd.DataFrame | None) -> dict[str, str]:
+    """The cause columns: the road causes too where the collisions carry them (dil on a network
+    where the driver perceives the road; the ring's tables keep their columns)."""
+    if collisions is not None and "f_red_light_running" in collisions.columns:
+        return {**_CAUSE_COLS, **_ROAD_CAUSE_COLS}
+    return _CAUSE_COLS
 
 
 def _n_by_class(n_by_class, classes: Sequence[str]) -> dict[str, int]:
@@ -58,10 +67,11 @@ def summary_tables(collisions: pd.DataFrame | None, warnings: pd.DataFrame | Non
     """
     classes = tuple(classes)
     n = _n_by_class(n_by_class, classes)
+    cause_cols = _cause_cols(collisions)
     rows = [*classes, "total"]
     df = pd.DataFrame(0, index=pd.Index(rows, name="class"),
                       columns=["drivers", "collisions", "distracted", "leader_hard_braking",
-                               *_CAUSE_COLS.values(), "warnings", "positive"], dtype=np.int64)
+                               *cause_cols.values(), "warnings", "positive"], dtype=np.int64)
     for c in classes:
         df.loc[c, "drivers"] = n[c]
     if collisions is not None and len(collisions):
@@ -70,7 +80,7 @@ def summary_tables(collisions: pd.DataFrame | None, warnings: pd.DataFrame | Non
         for c in classes:
             m = cls == c
             df.loc[c, "collisions"] = int(m.sum())
-            for k, col in _CAUSE_COLS.items():
+            for k, col in cause_cols.items():
                 df.loc[c, col] = int((m & (cause == k)).sum())
     warnings = with_class_column(warnings)
     if warnings is not None and len(warnings):
@@ -87,7 +97,7 @@ def summary_tables(collisions: pd.DataFrame | None, warnings: pd.DataFrame | Non
     if collisions is not None and len(collisions):
         df.loc["total", "collisions"] = len(collisions)
         cause = collisions["cause"].astype(str)
-        for k, col in _CAUSE_COLS.items():
+        for k, col in cause_cols.items():
             df.loc["total", col] = int((cause == k).sum())
         df.loc["total", "distracted"] = df.loc["total", "coll_distraction"]
         df.loc["total", "leader_hard_braking"] = df.loc["total", "coll_leader_hard_braking"]
@@ -120,7 +130,8 @@ def render_table(df: pd.DataFrame, title: str = "") -> str:
             f"{name!s:<14}{int(r['drivers']):>8} | {int(r['collisions']):>9}"
             f"{int(r['distracted']):>12}{int(r['leader_hard_braking']):>14} | "
             f"{int(r['warnings']):>9}{int(r['positive']):>10}{ratio:>9}")
-    other = df.loc["total", [c for c in _CAUSE_COLS.values()
+    cols = [c for c in df.columns if c.startswith("coll_")]
+    other = df.loc["total", [c for c in cols
                              if c not in ("coll_distraction", "coll_leader_hard_braking")]]
     if other.sum() > 0:
         lines.append("other collision causes (total): " + ", ".join(

@@ -255,14 +255,16 @@ def road_step(t, active, wrecked, lane, pos, speed, accel, gap, leader_speed, le
             nxt = route[i, j + 1]
             k = _find_link(cur, nxt, lane_link0, link_to_edge)
             if k < 0:
+                # the lane ends for this route (the vehicle is on it, or enters it through the
+                # next junction): an obstacle there until SUMO's lane change has moved the
+                # vehicle, seen once within the reaction distance plus the comfortable stopping
+                # distance, and kept in view from then on
+                show = v * (t_r + margin) + v * v / (2.0 * beta[i])
+                if d_end <= show or ri[RI_END, i] == cur:
+                    obs = min(obs, d_end)
+                    ri[RI_END, i] = cur
+                    break
                 if own:
-                    # the lane ends for this route: an obstacle there until SUMO's lane change
-                    # has moved the vehicle (seen once within the reaction distance plus the
-                    # comfortable stopping distance)
-                    show = v * (t_r + margin) + v * v / (2.0 * beta[i])
-                    if d_end <= show or ri[RI_END, i] == cur:
-                        obs = min(obs, d_end)
-                        ri[RI_END, i] = cur  # seen: it stays in view while on this lane
                     break
                 e = lane_edge[cur]
                 for q in range(edge_lane0[e], edge_lane0[e + 1]):

@@ -351,6 +351,15 @@ class RoadPerception:
         since[newly] = self.bridge.t
         return np.flatnonzero(at_end & (self.bridge.t - since >= wait))
 
+    def crash_context(self, collider: int, victim: int, t: float, window: float) -> dict:
+        """The road columns of a crash row (cosim.metrics.collisions.ROAD_COLUMNS): whether
+        each vehicle entered a junction on red / while it had to yield, within ``window`` s."""
+        red, yld = self.ran_red, self.failed_yield
+        return {"collider_ran_red": bool(t - red[collider] <= window),
+                "victim_ran_red": bool(t - red[victim] <= window),
+                "collider_failed_yield": bool(t - yld[collider] <= window),
+                "victim_failed_yield": bool(t - yld[victim] <= window)}
+
     @property
     def ran_red(self) -> np.ndarray:
         """s, per row: when it last entered a junction on red (-inf: never)."""

@@ -128,3 +128,47 @@ def test_speed_limit_follows_the_lane():
     factor = eng.pop.v0[on] / eng.speed_limit
     assert np.all(eng.driver.v0[on] <= factor * lim + 1e-9)
     assert np.any(eng.driver.v0[on] < eng.pop.v0[on])
+
+
+def test_road_crash_columns_are_written_and_documented(tmp_path):
+    """On a road network the collision table has the road columns, as docs/outputs.md's
+    collisions_road table names them (3 % distraction, so that crashes happen)."""
+    import re
+
+    import pandas as pd
+
+    from cosim.metrics.collisions import ROAD_COLUMNS
+
+    sc = load_scenario(overrides={"network.net": "urban_grid", "mode": "dil", "duration": 300.0,
+                                  "fleet.vehicles": 100, "population.exact_counts": [],
+                                  "output.progress": False, "driver.distracted_fraction": 0.2})
+    Engine(sc, out_dir=tmp_path / "run").run()
+    c = pd.read_parquet(tmp_path / "run" / "collisions.parquet")
+    assert len(c) > 0
+    text = (Path(__file__).parents[2] / "docs" / "outputs.md").read_text()
+    m = re.search(r"<!-- columns: collisions_road -->\n(.*?)(?:\n\n|\Z)", text, re.S)
+    documented = {re.match(r"\| `([^`]+)`", ln).group(1) for ln in m.group(1).splitlines()
+                  if ln.startswith("| `")}
+    assert set(ROAD_COLUMNS) <= documented <= set(c.columns)
+
+
+def test_red_light_and_yield_causes_blame_who_ran_it():
+    import pandas as pd
+
+    from cosim.metrics import attribute_collisions
+
+    base = {"collider": [1, 3, 5], "victim": [2, 4, 6], "collider_class": [0, 0, 0],
+            "victim_class": [2, 2, 2], "collider_distracted": [True, False, False],
+            "victim_accel": [0.0, -5.0, 0.0], "collider_thw": [1.0, 3.0, 3.0]}
+    road = {"collider_ran_red": [False, False, False], "victim_ran_red": [True, False, False],
+            "collider_failed_yield": [False, True, False],
+            "victim_failed_yield": [False, False, False]}
+    out = attribute_collisions(pd.DataFrame({**base, **road}))
+    # the victim ran the red light: it is at fault, whatever the collider's distraction
+    assert list(out["cause"]) == ["red-light-running", "failure-to-yield", "other"]
+    assert list(out["at_fault"]) == [2, 3, 5]
+    assert list(out["at_fault_class"]) == ["conservative", "aggressive", "aggressive"]
+    # without the road columns (the ring) the causes and the columns are as before
+    plain = attribute_collisions(pd.DataFrame(base))
+    assert list(plain["cause"]) == ["distraction", "leader-hard-braking", "other"]
+    assert "f_red_light_running" not in plain.columns
