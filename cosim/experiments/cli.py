@@ -16,7 +16,6 @@ import argparse
 import sys
 
 from cosim.cli.options import EXIT_INCOMPLETE, EXIT_OK, add_scenario_options, overrides_from_args
-from cosim.compiled import compile_notice
 from cosim.config import ConfigError
 
 EXIT_SOME_FAILED = EXIT_INCOMPLETE
@@ -67,7 +66,6 @@ def _stoppable(cmd):
     def wrapped(args: argparse.Namespace) -> int:
         from cosim.experiments.runner import RunsInterrupted
 
-        compile_notice()  # each worker compiles the kernels on its first run when uncached
         try:
             return cmd(args)
         except RunsInterrupted as err:
