@@ -38,6 +38,7 @@ from cosim.engine_kernel import (
     observe_prep,
 )
 from cosim.fcw import host_alerts, rear_range
+from cosim.kernel_state import bind
 from cosim.metrics import headway_and_ttc
 from cosim.metrics.collisions import ROAD_COLUMNS
 from cosim.rundir import RunDir
@@ -236,19 +237,19 @@ class Engine:
         self.distraction_window = float(sc.driver.reaction_time) + 2.5
         self._dyn_step = dynamics.step
         self._dyn_reset = dynamics.reset
-        # the fused step (cosim.engine_kernel): every array it updates, in its argument order
+        # the fused step (cosim.engine_kernel): every array it reads or updates
         d = self.dyn
         self._present = np.zeros(self.pop.n, bool)  # scratch: a leader is reported
-        self._fused_tail = (
-            self.bridge.fused_args()
-            + (self._present,) + self.driver.kernel_args() + (self.last_distracted,)
-            + (d.speed, d.accel, d.gear, d.rpm)
-            + dynamics.kernel_args(vp, sc.step_length, self.pop.n))
+        state = {**self.bridge.kernel_state(), "present": self._present,
+                 **self.driver.kernel_state(), "last_distracted": self.last_distracted,
+                 **dynamics.kernel_state(vp, sc.step_length, self.pop.n, d)}
         self._dil_step = dil_step
         self.road = self._init_road()
         if self.road is not None:
-            self._fused_tail = self._fused_tail + self.road.kernel_args()
+            state.update({"r_" + k: v for k, v in self.road.kernel_state().items()})
             self._dil_step = dil_step_road
+        # by name, in the kernel's own order (after this step's readings, time and dt)
+        self._fused_tail = bind(self._dil_step, state, "lane_edge")
 
     def _init_road(self):
         """The road perception (traffic lights, right of way, speed limits, lane ends:

@@ -106,25 +106,29 @@ def _build(digest: int):
                       gap, leader_speed, sent, fresh,
                       present, f, i8, b, idx, par, table, last_distracted,
                       speed, accel, gear, rpm, h, substeps, road, gtab, ttab, btab, coef, work,
-                      r_beta, r_tau, r_alpha, r_s0, r_v0_base, r_v0, r_route, r_rlen, r_ri, r_rf, r_internal,
-                      r_length, r_speed, r_edge, r_edge_lane0, r_lane_link0, r_to_lane,
-                      r_to_edge, r_via_len, r_via_speed, r_sig_pos, r_state, r_foe0, r_foes,
-                      r_int_link, r_int_rest, r_int_to_lane, r_sig, r_arr, r_occ, r_par, r_gap,
-                      r_vl, r_present):
+                      r_beta, r_tau, r_alpha, r_s0, r_v0_base, r_v0_out, r_route, r_rlen, r_ri,
+                      r_rf, r_lane_internal, r_lane_length, r_lane_speed, r_lane_edge,
+                      r_edge_lane0, r_lane_link0, r_link_to_lane, r_link_to_edge,
+                      r_link_via_len, r_link_via_speed, r_link_sig_pos, r_link_state, r_foe0,
+                      r_foes, r_int_link, r_int_rest, r_int_to_lane, r_sig, r_arr, r_occ, r_par,
+                      r_out_gap, r_out_vl, r_present):
         """:func:`dil_step` with the road perception (:func:`cosim.sumo_bridge._road.road_step`)
-        between the fleet update and the drivers: the drivers see its view (the last block:
-        :meth:`cosim.sumo_bridge.road.RoadPerception.kernel_args`), not the bare leader."""
+        between the fleet update and the drivers: the drivers see its view (``r_out_gap``,
+        ``r_out_vl``, ``r_present``), not the bare leader. The ``r_`` block is road_step's
+        arguments after the fleet's (:meth:`cosim.sumo_bridge.road.RoadPerception.kernel_state`)."""
         pull_update(rows, nonempty, counts, pos, pos, False, front_leader, front_gap, t,
                     dt_pull, lane_edge, index_in_edge, veh_length, min_gap, pending, active,
                     lane, last_lane_change, st_pos, st_speed, st_accel, prev_speed, leader,
                     gap, leader_speed)
         road_step(t, active, wrecked, lane, st_pos, speed, accel, gap, leader_speed, leader,
-                  veh_length, r_beta, r_tau, r_alpha, r_s0, r_v0_base, r_v0, r_route, r_rlen, r_ri, r_rf, r_internal,
-                  r_length, r_speed, r_edge, r_edge_lane0, r_lane_link0, r_to_lane, r_to_edge,
-                  r_via_len, r_via_speed, r_sig_pos, r_state, r_foe0, r_foes, r_int_link,
-                  r_int_rest, r_int_to_lane, r_sig, r_arr, r_occ, r_par, r_gap, r_vl,
-                  r_present)
-        driver_step(t, speed, accel, r_gap, r_vl, r_present, f, i8, b, idx, par, table)
+                  veh_length, r_beta, r_tau, r_alpha, r_s0, r_v0_base, r_v0_out, r_route,
+                  r_rlen, r_ri, r_rf, r_lane_internal, r_lane_length, r_lane_speed,
+                  r_lane_edge, r_edge_lane0, r_lane_link0, r_link_to_lane, r_link_to_edge,
+                  r_link_via_len, r_link_via_speed, r_link_sig_pos, r_link_state, r_foe0,
+                  r_foes, r_int_link, r_int_rest, r_int_to_lane, r_sig, r_arr, r_occ, r_par,
+                  r_out_gap, r_out_vl, r_present)
+        driver_step(t, speed, accel, r_out_gap, r_out_vl, r_present, f, i8, b, idx, par,
+                    table)
         stamp_where(last_distracted, t, b[B_DISTRACTED])
         step_kernel(speed, accel, gear, rpm, f[F_PEDAL], h, substeps, road, gtab, ttab, btab,
                     coef, work)

@@ -351,6 +351,12 @@ class DriverModel(_DriverBase):
         after its inputs: ``(f, i8, b, idx, par, table)`` (updated in place)."""
         return self._args
 
+    def kernel_state(self) -> dict:
+        """:meth:`kernel_args` by driver_step's parameter names (:mod:`cosim.kernel_state`)."""
+        from cosim.kernel_state import named
+
+        return named(K.driver_step, self._args, 6)
+
     def alert(self, rows: np.ndarray, t: float) -> None:
         """FCW alert at time ``t`` (s) for the drivers ``rows`` (int indices or (n,) bool mask).
 

@@ -312,6 +312,16 @@ def kernel_args(params: VehicleParams, dt: float, n: int) -> tuple:
     return (dt / substeps, substeps, kt.level, kt.gtab, kt.ttab, kt.btab, kt.coef, kt.work)
 
 
+def kernel_state(params: VehicleParams, dt: float, n: int, state: DynamicsState) -> dict:
+    """The vehicles' state and :func:`kernel_args` by step_kernel's parameter names (all but
+    the pedal; :mod:`cosim.kernel_state`)."""
+    from cosim.dynamics._kernels import step_kernel
+    from cosim.kernel_state import named
+
+    return {"speed": state.speed, "accel": state.accel, "gear": state.gear, "rpm": state.rpm,
+            **named(step_kernel, kernel_args(params, dt, n), 5)}
+
+
 def step(
     state: DynamicsState,
     pedal,

@@ -528,15 +528,18 @@ class SumoBridge:
                      L.seg_sin, L.seg_heading, L.seg_curvature, L.shape_scale, st.x, st.y,
                      st.heading, st.curvature, self._seg_hint[0], self._seg_hint[1])
 
-    def fused_args(self) -> tuple:
-        """The bridge's arrays in :func:`cosim.engine_kernel.dil_step`'s order (after the
-        readings, the time and dt): static lane and vehicle tables, the fleet state and the
-        push bookkeeping, all updated in place by the kernel."""
+    def kernel_state(self) -> dict:
+        """The bridge's arrays by the fused kernels' parameter names
+        (:func:`cosim.kernel_state.bind`): static lane and vehicle tables, the fleet state and
+        the push bookkeeping, all updated in place by the kernel."""
         st = self.state
-        return (self._lane_edge, self._index_in_edge, self._length, self._min_gap, st.pending,
-                st.active, st.wrecked, st.lane, st.last_lane_change, st.pos, st.speed,
-                st.accel, self._prev_speed, st.leader, st.gap, st.leader_speed, self._sent,
-                self._fresh)
+        return {"lane_edge": self._lane_edge, "index_in_edge": self._index_in_edge,
+                "veh_length": self._length, "min_gap": self._min_gap, "pending": st.pending,
+                "active": st.active, "wrecked": st.wrecked, "lane": st.lane,
+                "last_lane_change": st.last_lane_change, "st_pos": st.pos, "st_speed": st.speed,
+                "st_accel": st.accel, "prev_speed": self._prev_speed, "leader": st.leader,
+                "gap": st.gap, "leader_speed": st.leader_speed, "sent": self._sent,
+                "fresh": self._fresh}
 
     def send(self, rows: np.ndarray, speed: np.ndarray) -> None:
         """``setSpeed`` for ``rows`` (int64) with ``speed`` (m/s), as chosen by push_select."""

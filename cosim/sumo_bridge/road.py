@@ -318,16 +318,30 @@ class RoadPerception:
         self.sig[:] = np.frombuffer(s.encode("ascii"), np.uint8)
         return self.sig
 
-    def kernel_args(self) -> tuple:
-        """Arguments of road_step after the fleet's (t ... veh_length) block."""
+    def kernel_state(self) -> dict:
+        """The road's arrays by road_step's parameter names (after the fleet's block;
+        :mod:`cosim.kernel_state`)."""
         T = self.table
         b = self.bridge
-        return (self.beta, self.tau, self.alpha, self.s0, self.v0_base, self.v0_out, self.route, self.rlen, self.ri, self.rf,
-                b.lanes.internal, b.lanes.length, b.lanes.speed, b._lane_edge, T.edge_lane0,
-                T.lane_link0, T.link_to_lane, T.link_to_edge, T.link_via_len, T.link_via_speed,
-                T.link_sig_pos, T.link_state, T.foe0, T.foes, T.int_link, T.int_rest,
-                T.int_to_lane, self.sig, self._arr, self._occ, self.par, self.gap,
-                self.leader_speed, self.present)
+        return {"beta": self.beta, "tau": self.tau, "alpha": self.alpha, "s0": self.s0,
+                "v0_base": self.v0_base, "v0_out": self.v0_out, "route": self.route,
+                "rlen": self.rlen, "ri": self.ri, "rf": self.rf,
+                "lane_internal": b.lanes.internal, "lane_length": b.lanes.length,
+                "lane_speed": b.lanes.speed, "lane_edge": b._lane_edge,
+                "edge_lane0": T.edge_lane0, "lane_link0": T.lane_link0,
+                "link_to_lane": T.link_to_lane, "link_to_edge": T.link_to_edge,
+                "link_via_len": T.link_via_len, "link_via_speed": T.link_via_speed,
+                "link_sig_pos": T.link_sig_pos, "link_state": T.link_state, "foe0": T.foe0,
+                "foes": T.foes, "int_link": T.int_link, "int_rest": T.int_rest,
+                "int_to_lane": T.int_to_lane, "sig": self.sig, "arr": self._arr,
+                "occ": self._occ, "par": self.par, "out_gap": self.gap,
+                "out_vl": self.leader_speed, "present": self.present}
+
+    def kernel_args(self) -> tuple:
+        """road_step's arguments after the fleet's block, in its order."""
+        from cosim.kernel_state import bind
+
+        return bind(_r.road_step, self.kernel_state(), "beta")
 
     def step(self, t: float, speed: np.ndarray, accel: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """The driver's view (gap, leader speed, present) with the road's obstacles, and v0

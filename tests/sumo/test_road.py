@@ -172,3 +172,20 @@ def test_red_light_and_yield_causes_blame_who_ran_it():
     plain = attribute_collisions(pd.DataFrame(base))
     assert list(plain["cause"]) == ["distraction", "leader-hard-braking", "other"]
     assert "f_red_light_running" not in plain.columns
+
+
+def test_fused_and_staged_road_steps_agree():
+    """dil_step_road (one compiled call) and the staged path (road.step, then the driver's and
+    the dynamics' own calls) give the same run, bit for bit."""
+    out = []
+    for fused in (True, False):
+        eng = Engine(scenario("urban_grid", duration=60.0, vehicles=60))
+        eng.fused = fused
+        res = eng.run()
+        out.append((res.collisions.to_dict("list"), eng.dyn.speed.copy(), eng.driver.v0.copy(),
+                    eng.bridge.state.pos.copy()))
+    (c1, v1, w1, p1), (c2, v2, w2, p2) = out
+    assert c1 == c2
+    np.testing.assert_array_equal(v1, v2)
+    np.testing.assert_array_equal(w1, w2)
+    np.testing.assert_array_equal(p1, p2)
