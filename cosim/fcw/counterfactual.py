@@ -37,6 +37,7 @@ differ too; the near-crash proxy's window and the counterfactual's are the same 
 
 from __future__ import annotations
 
+import contextlib
 import math
 import time
 from typing import TYPE_CHECKING, Any
@@ -211,6 +212,13 @@ class Counterfactuals:
                 self.records[w] = rec
                 self.branches += 1
                 self.branch_steps += rec["steps"]
+        except BaseException:
+            # stopped (a signal) or failed inside a branch: the run's results must be the
+            # run's, not the branch's world (a restore that fails too leaves the first error)
+            with contextlib.suppress(Exception):
+                e.restore(snap)
+            raise
+        else:
             e.restore(snap)
         finally:
             e._step_hook = hook

@@ -150,3 +150,30 @@ def test_cosim_run_counterfactual_on_the_command_line(tmp_path):
     bad = subprocess.run([*cmd[:-2], "--fcw", "none", "--out", str(tmp_path / "x")],
                          capture_output=True, text=True)
     assert bad.returncode == 2 and "fcw.counterfactual" in bad.stderr
+
+
+def test_a_run_stopped_inside_a_branch_keeps_the_runs_own_state(monkeypatch):
+    from cosim import stop
+    from cosim.engine import RunIncomplete
+    from cosim.fcw import counterfactual as cfm
+
+    orig = cfm.Counterfactuals._branch_observe
+    seen = []
+
+    def observe_then_stop(self, k):
+        seen.append(k)
+        if len(seen) == 30:  # 3 s into the branch, before the host's crash without the warning
+            stop.request("test")
+        return orig(self, k)
+
+    monkeypatch.setattr(cfm.Counterfactuals, "_branch_observe", observe_then_stop)
+    try:
+        with pytest.raises(RunIncomplete) as info:
+            two_cars(distracted=True)
+    finally:
+        stop.reset()
+    res = info.value.results
+    w = res.warnings.iloc[0]
+    # the partial results are the run's at the warning, not the branch's 3 s later
+    assert res.metadata["simulated_time_s"] == pytest.approx(w["time"])
+    assert len(res.collisions) == 0
