@@ -116,3 +116,27 @@ def test_a_study_run_that_was_stopped_goes_on_from_its_checkpoint(reference, tmp
     meta = json.loads((spec.out_dir / "metadata.json").read_text())
     assert meta["resumed_from_s"] > 0
     same_outputs(reference, spec.out_dir)
+
+
+def test_a_counterfactual_run_resumes_with_its_branch_records(tmp_path):
+    import pandas as pd
+
+    from cosim.engine import Engine
+
+    sc = load_scenario(overrides={"mode": "dil", "fcw.algorithm": "camp", "seed": 3,
+                                  "duration": 40.0, "fcw.counterfactual": True})
+    e = Engine(sc, progress=False)
+    e.start()
+    try:
+        e.advance(20.0)
+        n_before = e._cf.branches
+        assert n_before > 0  # branches before the checkpoint: their records must survive
+        out = tmp_path / "run"
+        e.write_checkpoint(checkpoint_path(out))
+        e.advance(40.0)
+        whole = e.peek_results()
+    finally:
+        e.close()
+    res = resume(out)
+    pd.testing.assert_frame_equal(whole.warnings, res.warnings, check_exact=True)
+    assert res.summary["counterfactual"]["branches"] == whole.summary["counterfactual"]["branches"]
