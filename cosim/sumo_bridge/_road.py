@@ -276,16 +276,18 @@ def road_step(t, active, wrecked, lane, pos, speed, accel, gap, leader_speed, le
             c = _char(k, link_sig_pos, link_state, sig)
             stop = False
             zipper = c == C_Z
+            app = lane_edge[cur]  # the approach: a decision holds across its lanes
             if _is_red(c) or c == C_y:
-                if c == C_y and ri[RI_DEC, i] != k:
+                if c == C_y and ri[RI_DEC, i] != app:
                     # the dilemma zone: go on if stopping would need more than a_c after the
-                    # reaction time (decided once, at the first yellow seen)
-                    ri[RI_DEC, i] = k
+                    # reaction time (decided once per approach, at the first yellow seen: a
+                    # lane change on the approach does not undo it)
+                    ri[RI_DEC, i] = app
                     ri[RI_GO, i] = 1 if d_end < dilemma_distance(v, accel[i], t_r, t_b, a_c) \
                         else 0
-                stop = not (ri[RI_DEC, i] == k and ri[RI_GO, i] == 1)
+                stop = not (ri[RI_DEC, i] == app and ri[RI_GO, i] == 1)
             else:
-                if ri[RI_DEC, i] == k:
+                if ri[RI_DEC, i] == app:
                     ri[RI_DEC, i] = -1
                 if c == C_G or c == C_O or c == C_M:  # noqa: SIM109 (numba: scalar compares)
                     stop = False

@@ -33,6 +33,7 @@ from cosim.state import FleetState
 from cosim.sumo_bridge import _kernels as _k
 from cosim.sumo_bridge.geometry import (
     LaneTable,
+    lane_neighbourhood,
     lane_successor_edges,
     read_lanes,
     successor_edges,
@@ -174,6 +175,12 @@ class SumoBridge:
         if self._drive_lanes.size == 0:
             raise ValueError(f"{self.net_file}: no lane allows passenger cars")
         self._lane_ids = list(self.lanes.ids)
+        # dil (read every step), many lanes per vehicle (city grids and their junction lanes):
+        # read only the lanes where the fleet can be (lane_neighbourhood), which gives what
+        # reading them all gives (tests/sumo/test_road.py compares the two)
+        self.sparse_read = override and len(self._lane_ids) > n
+        self._near: tuple | None = None
+        self._mark = np.zeros(len(self._lane_ids), bool)
         edge_code = {e: i for i, e in enumerate(dict.fromkeys(self.lanes.edge))}
         self.edge_code = edge_code  # edge id -> code (lanes of an edge are contiguous)
         self._lane_edge = np.array([edge_code[e] for e in self.lanes.edge], np.int64)
@@ -449,8 +456,17 @@ class SumoBridge:
         nonempty: list[int] = []
         counts: list[int] = []
         fronts: list[str] = []
-        for li, lid in enumerate(self._lane_ids):
-            ids = get_ids(lid)
+        lane_ids = self._lane_ids
+        if self.sparse_read:
+            if self._near is None:
+                self._near = lane_neighbourhood(self.net_file, self.lane_index)
+            st = self.state
+            which = _k.candidate_lanes(st.active, st.pending, st.lane, *self._near,
+                                       self._mark).tolist()
+        else:
+            which = range(len(lane_ids))
+        for li in which:
+            ids = get_ids(lane_ids[li])
             if ids:
                 all_ids.extend(ids)
                 nonempty.append(li)
@@ -733,7 +749,7 @@ class SumoBridge:
         "api", "v", "sim", "_get_pos", "_get_speed", "_get_leader", "_set_speed",
         "_get_lane_ids",
         # static tables of the network (read once; nothing changes them)
-        "lanes", "lane_index", "succ", "_lane_ids", "_drive_lanes",
+        "lanes", "lane_index", "succ", "_lane_ids", "_drive_lanes", "_near",
     )
     """What :meth:`snapshot` leaves out of the bridge's ``__dict__`` (everything else, arrays
     added later included, is captured generically by :mod:`cosim.snapshot`)."""

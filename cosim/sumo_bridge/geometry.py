@@ -169,3 +169,37 @@ def lane_successor_edges(net_file: str | Path) -> dict[str, list[str]]:
                                       if c.getTo().getID() != e.getID()
                                       and passenger_connection(c)})
     return out
+
+
+def lane_neighbourhood(net_file: str | Path, lane_index: dict[str, int]) -> tuple:
+    """CSR (start (L+1,), lanes) of the lanes a vehicle on lane l can be on one step later:
+    l and the other lanes of its edge (a lane change), and from those up to two lanes ahead
+    (through a junction: its internal lanes, then the lane after them; a step covers at most
+    7 m at 70 m/s, and a junction lane is rarely that short twice)."""
+    import sumolib
+
+    net = sumolib.net.readNet(str(net_file), withInternal=True)
+    n = len(lane_index)
+    succ: list[set[int]] = [set() for _ in range(n)]
+    sib: list[set[int]] = [set() for _ in range(n)]
+    for e in net.getEdges(withInternal=True):
+        ids = [lane_index[ln.getID()] for ln in e.getLanes() if ln.getID() in lane_index]
+        for q in ids:
+            sib[q].update(ids)
+        for ln in e.getLanes():
+            q = lane_index.get(ln.getID())
+            if q is None:
+                continue
+            for c in ln.getOutgoing():
+                nxt = c.getViaLaneID() or c.getToLane().getID()
+                if nxt in lane_index:
+                    succ[q].add(lane_index[nxt])
+    start, lanes = [0], []
+    for q in range(n):
+        s0 = sib[q] | {q}
+        s1 = set().union(*(succ[x] for x in s0)) if s0 else set()
+        s2 = set().union(*(succ[x] for x in s1)) if s1 else set()
+        near = sorted(s0 | s1 | s2)
+        lanes += near
+        start.append(len(lanes))
+    return np.asarray(start, np.int64), np.asarray(lanes, np.int64)

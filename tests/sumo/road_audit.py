@@ -6,7 +6,8 @@ each vehicle's lane, lane position and speed, and every traffic light's state. F
 - **red crossings**: a vehicle whose front enters a junction (from a normal lane onto a junction
   lane, or onto the next edge on a network without junction lanes) through a signalised
   connection whose signal showed red (``r``/``u``) at the step before; excused when the vehicle
-  was inside the dilemma zone of that connection when it turned yellow (distance to the stop
+  was inside the dilemma zone of that approach (any lane of the edge: a driver may change lanes
+  on it) when it turned yellow (distance to the stop
   line below the critical distance of Gazis, Herman & Maradudin 1960: :meth:`critical_distance`,
   written here again from the documented rule, not imported from the kernel);
 - **speeding**: samples over ``factor`` x the lane's limit x the driver's class factor, counted
@@ -56,7 +57,9 @@ class AuditedEngine(Engine):
         self.speeding: list[tuple] = []
         self._prev = {}  # vid -> (lane, pos, speed)
         self._prev_sig: dict[str, str] = {}
-        self._dilemma: dict[tuple, set] = defaultdict(set)  # (tls, idx) -> vids excused
+        # (tls, approach edge) -> vids inside the dilemma zone at this cycle's yellow onset
+        self._dilemma: dict[tuple, set] = defaultdict(set)
+        self._zone_t: dict[tuple, float] = {}
         self._onset: dict[tuple, tuple] = {}  # (tls, idx, vid) -> (t, distance, speed) at yellow
 
     def _loop(self, n_steps, bar):
@@ -95,13 +98,18 @@ class AuditedEngine(Engine):
             s_now = sig.get(tl, "")
             if k < len(s_now) and s_now[k] == "y" and (k >= len(s_prev) or s_prev[k] != "y"):
                 zone = set()
+                edge = f.rsplit("_", 1)[0]
                 for vid, (ln, pos, v, a) in now.items():  # where the drivers are when it shows
-                    if ln == f:
+                    # any lane of the approach: a driver inside the zone may change lanes on it
+                    if ln.rsplit("_", 1)[0] == edge:
                         d = self._lane_len[f] - pos
                         self._onset[(tl, k, vid)] = (round(self.t, 1), round(d, 1), round(v, 2))
                         if d < self.critical_distance(v, a):
                             zone.add(vid)
-                self._dilemma[(tl, k)] = zone
+                if self._zone_t.get((tl, edge)) != self.t:  # a new cycle's onset
+                    self._dilemma[(tl, edge)] = set()
+                    self._zone_t[(tl, edge)] = self.t
+                self._dilemma[(tl, edge)].update(zone)
         for vid, (ln, pos, v, _) in now.items():
             p = self._prev.get(vid)
             if p is not None and p[0] != ln:
@@ -112,7 +120,7 @@ class AuditedEngine(Engine):
                     s = prev_sig.get(tl, "")
                     if k < len(s) and s[k] in "ru":
                         rec = (self.t, vid, p[0], tl, k, s[k], p[2], self._onset.get((tl, k, vid)))
-                        if vid in self._dilemma.get((tl, k), ()):
+                        if vid in self._dilemma.get((tl, p[0].rsplit("_", 1)[0]), ()):
                             self.excused.append(rec)
                         else:
                             self.red_crossings.append(rec)

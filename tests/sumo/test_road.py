@@ -189,3 +189,22 @@ def test_fused_and_staged_road_steps_agree():
     np.testing.assert_array_equal(v1, v2)
     np.testing.assert_array_equal(w1, w2)
     np.testing.assert_array_equal(p1, p2)
+
+
+@pytest.mark.parametrize("net", ["urban_grid", "game/grid6/grid6.net.xml"])
+def test_sparse_lane_read_equals_reading_every_lane(net):
+    """dil on a network with more lanes than vehicles reads only the lanes the fleet can be on;
+    the run is the same, bit for bit, as one that reads every lane."""
+    path = net if "/" not in net else wheel_net(net)
+    out = []
+    for sparse in (True, False):
+        eng = Engine(scenario(path, duration=60.0, vehicles=60,
+                              **{"driver.distracted_fraction": 0.05}))
+        assert eng.bridge.sparse_read
+        eng.bridge.sparse_read = sparse
+        res = eng.run()
+        out.append((res.collisions.to_dict("list"), eng.bridge.state.pos.copy(),
+                    eng.bridge.state.lane.copy(), res.vehicles["distance"].to_numpy()))
+    assert out[0][0] == out[1][0]
+    for a, b in zip(out[0][1:], out[1][1:]):
+        np.testing.assert_array_equal(a, b)
