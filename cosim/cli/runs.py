@@ -56,7 +56,7 @@ def run_and_report(args: argparse.Namespace, run_fn, scenario=None) -> int:
         print(f"cosim: {args.out}: removed what a run that died left ({a})", file=sys.stderr)
     try:
         stop.check()  # a signal during the checks: nothing started
-        compile_notice()  # the first run compiles the kernels: say so rather than look hung
+        compile_notice(sc)  # the first run compiles the kernels: say so rather than look hung
         res = run_fn(sc, rd)
     except stop.Interrupted as err:
         print(f"cosim: interrupted ({err.reason}) before the run started; nothing written",
