@@ -39,6 +39,28 @@ class MotionState(NamedTuple):
     yaw_rate: np.ndarray
 
 
+class TrackEstimate(NamedTuple):
+    """What a host knows of a target, (m,) arrays, SI; NaN where not ``valid``."""
+
+    x: np.ndarray
+    """m, estimated reference-point (front bumper) position"""
+    y: np.ndarray
+    speed: np.ndarray
+    """m/s"""
+    accel: np.ndarray
+    """m/s^2 (last reported; 0 once the constant-acceleration estimate has come to a stop)"""
+    heading: np.ndarray
+    """rad, from +x counter-clockwise"""
+    yaw_rate: np.ndarray
+    """rad/s"""
+    length: np.ndarray
+    """m, the target's length from its BSM"""
+    age: np.ndarray
+    """s since the last message received from the target (inf if nothing ever heard)"""
+    valid: np.ndarray
+    """bool: tracked and not stale"""
+
+
 def extrapolate(
     x: np.ndarray,
     y: np.ndarray,

@@ -43,7 +43,7 @@ def tracked_run(params, n, circ, steps, hosts, targets, seed, dt=0.1, every=1):
         est = radio.estimate(hosts, targets, (k + 1) * dt)
         if k % every == 0:
             ages.append(np.where(est.valid, est.age, np.inf))
-        rx = radio._rx[hosts, targets]
+        rx = radio.reception.rx[hosts, targets]
         for i, g in enumerate(rx.tolist()):
             if g >= 0 and (not slots[i] or slots[i][-1] != g):
                 slots[i].append(g)
@@ -81,7 +81,7 @@ def test_tracked_pair_delivered_fraction_within_binomial_bounds(reception, per, 
         radio.set_truth(k * dt, *line_truth([0.0, 80.0, 160.0]))
         env.run(until=(k + 1) * dt)
         radio.estimate(np.array([1]), np.array([0]), (k + 1) * dt)
-        got.add(int(radio._rx[1, 0]))
+        got.add(int(radio.reception.rx[1, 0]))
     got.discard(-1)
     n_slots = int(radio.buf_slot[:, 0].max()) + 1  # slots 0 .. last sent
     assert n_slots == int(round(150.0 / 0.1))
@@ -146,7 +146,7 @@ def test_out_of_range_batches_give_no_reception(reception, dt):
             radio.set_truth(k * dt, *line_truth(xs, np.array([True, True, slot < 3])))
             env.run(until=(k + 1) * dt)
         est = radio.estimate(np.array([1, 2]), np.array([0, 0]), 1.0)
-        rx = radio._rx[[1, 2], [0, 0]]
+        rx = radio.reception.rx[[1, 2], [0, 0]]
         if seed == 0:  # PER 0: the last slot in range / while active
             assert rx.tolist() == [4, 2]
             assert est.valid.all()
@@ -174,7 +174,7 @@ def test_reset_rows_lazy_forgets_and_restarts():
         env.run(until=(k + 1) * 0.1)
         est = radio.estimate(np.array([3, 0]), np.array([0, 3]), (k + 1) * 0.1)
         assert est.valid.all()
-        assert radio._rx[3, 0] == radio._rx[0, 3] == k
+        assert radio.reception.rx[3, 0] == radio.reception.rx[0, 3] == k
     # the first reception after the reset has no predecessor: one gap per pair, not two
     assert radio.stats.gap_hist.sum() - gaps0 == 2  # (3, 0) and (0, 3), at slot 6
 
@@ -197,8 +197,8 @@ def test_same_seed_same_results_whatever_the_query_order():
     (a, ea), (b, eb), (c, _) = run(5, True), run(5, False), run(6, True)
     assert np.array_equal(ea.valid, eb.valid)
     np.testing.assert_array_equal(ea.x, eb.x)
-    assert np.array_equal(a._rx[hosts, targets], b._rx[hosts, targets])
-    assert not np.array_equal(a._rx[hosts, targets], c._rx[hosts, targets])
+    assert np.array_equal(a.reception.rx[hosts, targets], b.reception.rx[hosts, targets])
+    assert not np.array_equal(a.reception.rx[hosts, targets], c.reception.rx[hosts, targets])
     assert a.metrics()["delivery_by_distance"] == b.metrics()["delivery_by_distance"]
     a2, _ = run(5, True)
     assert a.metrics() == a2.metrics()
