@@ -601,7 +601,7 @@ class Engine:
                                        st.active if self._wrecks_send else on)
         if k % self._fcw_every:
             return
-        if self._fcw_fused is not None and self.fused and self._cf_suppress is None:
+        if self._fcw_fused is not None and self.fused:
             return self._fcw_step_fused(k, v, a, on, thw, ttc_true)
         hosts = np.flatnonzero(on & (st.leader >= 0))
         if not self.fcw_on:  # radio only: score the tracks once a second
@@ -657,6 +657,7 @@ class Engine:
         the same hosts, estimates, alerts, episodes and warnings."""
         st = self.bridge.state
         t = self.t
+        held = self._cf_hold() if self._cf_suppress is not None else None  # a branch (issue 18)
         radio = self.radio
         kernel, scalars, code, par = self._fcw_fused
         ep = self.episodes
@@ -681,6 +682,8 @@ class Engine:
             raise IndexError(f"host {hosts[bad]} / target {targets[bad]} out of range")
         if not ok:
             raise IndexError(f"host rows must be in 0..{self.pop.n - 1}")
+        if held is not None:
+            accepted = self._cf_release(held, accepted)
         if accepted.size:
             self.driver.alerted(accepted, t)
         if k % (10 * self._fcw_every) == 0:  # tracking error sampled once a second
@@ -918,6 +921,27 @@ class Engine:
                                     commanded)
         self.aftermath.reapply_sumo()
         self._restart_env(snap["env_now"])
+
+    def _cf_hold(self) -> tuple:
+        """A counterfactual branch, before the fused FCW step: the suppressed hosts' alert
+        state (pending flag, alert time), which the step's alert may write."""
+        from cosim.driver import _kernels as K
+
+        b, f = self._alert_bf
+        rows = np.flatnonzero(self._cf_suppress)
+        return rows, b[K.B_PENDING, rows].copy(), f[K.F_ALERT_TIME, rows].copy()
+
+    def _cf_release(self, held: tuple, accepted: np.ndarray) -> np.ndarray:
+        """After it: the suppressed hosts' alert state put back and their alerts taken out of
+        ``accepted`` (so no glance of theirs ends): as if the step had not alerted them, the
+        same as the staged path's masked ``driver.alert`` (the tests compare both)."""
+        from cosim.driver import _kernels as K
+
+        rows, pending, alert_time = held
+        b, f = self._alert_bf
+        b[K.B_PENDING, rows] = pending
+        f[K.F_ALERT_TIME, rows] = alert_time
+        return accepted[~self._cf_suppress[accepted]] if accepted.size else accepted
 
     def _restart_env(self, now: float) -> None:
         """The SimPy environment at ``now`` with its processes re-created from plain state: the
