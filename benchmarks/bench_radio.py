@@ -146,13 +146,16 @@ def cold_compile() -> dict[str, float]:
 
 
 def bench_build(n: int, method: str, reps: int = 20) -> float:
+    from cosim.network.neighbours import VerletList
+
     env = simpy.Environment()
-    radio = Radio(env, RadioParams(), n, np.random.default_rng(0), neighbour_search=method)
+    radio = Radio(env, RadioParams(), n, np.random.default_rng(0), backend="numpy")
     radio.set_truth(0.0, *ring(n, 2000.0 * n / 150, 0.0))
+    verlet = VerletList(n, 30.0, method)
     best = np.inf
     for _ in range(reps):
         a = time.perf_counter()
-        radio._build_neighbours()
+        verlet.build(radio.truth, radio.active, radio.params.comm_range)
         best = min(best, time.perf_counter() - a)
     return best * 1e6
 

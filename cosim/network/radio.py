@@ -223,16 +223,11 @@ class Radio:
             self.tx, self.stats, self.rng, neighbour_search, float(skin))
         self.process = env.process(self._run())
 
-    # the sending side, read here (inspection, tests)
+    # the sending side's state, read here (inspection, tests; the rest is in ``tx``)
     n = _sending("n", "int: fleet rows")
     t0 = _sending("t0", "s: time of slot 0")
     K = _sending("K", "int: messages kept per sender")
-    sub = _sending("sub", "int: batches per BSM period")
-    interval = _sending("interval", "s: batch interval")
     phase = _sending("phase", "(n,) s: each sender's offset in the period")
-    sub_index = _sending("sub_index", "(n,) int64: each sender's sub-batch")
-    length = _sending("length", "(n,) m: vehicle length, in the BSM")
-    width = _sending("width", "(n,) m: vehicle width, in the BSM")
     truth = _sending("truth", "(6, n): the truth of the last set_truth (x, y, speed, accel, "
                               "heading, yaw_rate)")
     active = _sending("active", "(n,) bool: rows sending and receiving")
