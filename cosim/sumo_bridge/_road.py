@@ -33,11 +33,13 @@ RF_RED_T, RF_YIELD_T, RF_FIRST_D = 0, 1, 2
 N_RF = 3
 FLAG_RED, FLAG_BLOCKED = 1, 2
 # float parameters
-(Q_REF, Q_TR, Q_DILEMMA, Q_GAP, Q_ACC, Q_LIMIT, Q_MARGIN, Q_LOOKAHEAD, Q_STOP_V, Q_BUILD) = range(10)
-N_Q = 10
+(Q_REF, Q_TR, Q_DILEMMA, Q_GAP, Q_ACC, Q_LIMIT, Q_MARGIN, Q_LOOKAHEAD, Q_STOP_V, Q_BUILD,
+ Q_END_SPEED) = range(11)
+N_Q = 11
 MAX_HOPS = 8  # links walked ahead at most (and the lookahead)
 FOE_HOPS = 3  # links ahead at which a vehicle counts as an approaching foe
 STOPPED_AT_LINE = 4.0  # m: a driver standing within this of a stop line has stopped at it
+END_CREEP = 1.0  # m/s: the lowest desired speed a lane end ahead asks for (v0 must stay > 0)
 
 
 @njit(cache=True, inline="always")
@@ -144,6 +146,7 @@ def road_step(t, active, wrecked, lane, pos, speed, accel, gap, leader_speed, le
     lookahead = par[Q_LOOKAHEAD]
     v_stop = par[Q_STOP_V]
     t_b = par[Q_BUILD]
+    end_speed = par[Q_END_SPEED] != 0.0
     inf = np.inf
     for k in range(n_links):
         occ[k] = False
@@ -259,6 +262,12 @@ def road_step(t, active, wrecked, lane, pos, speed, accel, gap, leader_speed, le
                 # next junction): an obstacle there until SUMO's lane change has moved the
                 # vehicle, seen once within the reaction distance plus the comfortable stopping
                 # distance, and kept in view from then on
+                if end_speed:
+                    # a lane end is signed well ahead: the driver keeps a speed from which it
+                    # can still stop there at the anticipation deceleration (through v0, as a
+                    # lower limit: IDM's interaction term overreacts to a standing target)
+                    allow = min(allow, max(math.sqrt(2.0 * b_a * max(d_end - s0[i], 0.0)),
+                                           END_CREEP))
                 show = v * (t_r + margin) + v * v / (2.0 * beta[i])
                 if d_end <= show or ri[RI_END, i] == cur:
                     obs = min(obs, d_end)

@@ -180,6 +180,7 @@ class SumoBridge:
         # reading them all gives (tests/sumo/test_road.py compares the two)
         self.sparse_read = override and len(self._lane_ids) > n
         self._near: tuple | None = None
+        self.verify_sparse = False  # tests: read every lane too and compare
         self._mark = np.zeros(len(self._lane_ids), bool)
         edge_code = {e: i for i, e in enumerate(dict.fromkeys(self.lanes.edge))}
         self.edge_code = edge_code  # edge id -> code (lanes of an edge are contiguous)
@@ -472,6 +473,12 @@ class SumoBridge:
                 nonempty.append(li)
                 counts.append(len(ids))
                 fronts.append(ids[-1])
+        if self.sparse_read and self.verify_sparse:
+            every = [v for lid in lane_ids for v in get_ids(lid)]
+            if sorted(every) != sorted(all_ids):
+                raise AssertionError(
+                    f"t = {self.t}: the sparse lane read missed "
+                    f"{sorted(set(every) - set(all_ids))[:5]}")
         m = len(all_ids)
         rows = self._rows_buf[:m]
         if _k.parse_rows(np.frombuffer("".join(all_ids).encode(), np.uint8), rows) != m:

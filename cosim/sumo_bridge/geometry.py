@@ -174,8 +174,10 @@ def lane_successor_edges(net_file: str | Path) -> dict[str, list[str]]:
 def lane_neighbourhood(net_file: str | Path, lane_index: dict[str, int]) -> tuple:
     """CSR (start (L+1,), lanes) of the lanes a vehicle on lane l can be on one step later:
     l and the other lanes of its edge (a lane change), and from those up to two lanes ahead
-    (through a junction: its internal lanes, then the lane after them; a step covers at most
-    7 m at 70 m/s, and a junction lane is rarely that short twice)."""
+    with the other lanes of their edges (through a junction: its internal lanes, then the lane
+    after them; a step covers at most 7 m at 70 m/s, and a junction lane is rarely that short
+    twice; SUMO moves a vehicle and then changes its lane, so a lane change may come on
+    arrival)."""
     import sumolib
 
     net = sumolib.net.readNet(str(net_file), withInternal=True)
@@ -194,12 +196,16 @@ def lane_neighbourhood(net_file: str | Path, lane_index: dict[str, int]) -> tupl
                 nxt = c.getViaLaneID() or c.getToLane().getID()
                 if nxt in lane_index:
                     succ[q].add(lane_index[nxt])
+    def ahead(lanes: set[int]) -> set[int]:
+        # one lane further, and a lane change on arrival (SUMO moves, then changes lanes)
+        nxt = set().union(*(succ[x] for x in lanes)) if lanes else set()
+        return nxt | (set().union(*(sib[x] for x in nxt)) if nxt else set())
+
     start, lanes = [0], []
     for q in range(n):
         s0 = sib[q] | {q}
-        s1 = set().union(*(succ[x] for x in s0)) if s0 else set()
-        s2 = set().union(*(succ[x] for x in s1)) if s1 else set()
-        near = sorted(s0 | s1 | s2)
+        s1 = ahead(s0)
+        near = sorted(s0 | s1 | ahead(s1))
         lanes += near
         start.append(len(lanes))
     return np.asarray(start, np.int64), np.asarray(lanes, np.int64)

@@ -198,10 +198,11 @@ def test_sparse_lane_read_equals_reading_every_lane(net):
     path = net if "/" not in net else wheel_net(net)
     out = []
     for sparse in (True, False):
-        eng = Engine(scenario(path, duration=60.0, vehicles=60,
+        eng = Engine(scenario(path, duration=150.0, vehicles=100,
                               **{"driver.distracted_fraction": 0.05}))
         assert eng.bridge.sparse_read
         eng.bridge.sparse_read = sparse
+        eng.bridge.verify_sparse = True  # every step: the lanes read hold every vehicle
         res = eng.run()
         out.append((res.collisions.to_dict("list"), eng.bridge.state.pos.copy(),
                     eng.bridge.state.lane.copy(), res.vehicles["distance"].to_numpy()))
