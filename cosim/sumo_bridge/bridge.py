@@ -181,6 +181,7 @@ class SumoBridge:
         self.sparse_read = override and len(self._lane_ids) > n
         self._near: tuple | None = None
         self.verify_sparse = False  # tests: read every lane too and compare
+        self.sparse_misses = 0  # steps the sparse read fell back to reading every lane
         self._mark = np.zeros(len(self._lane_ids), bool)
         edge_code = {e: i for i, e in enumerate(dict.fromkeys(self.lanes.edge))}
         self.edge_code = edge_code  # edge id -> code (lanes of an edge are contiguous)
@@ -254,6 +255,8 @@ class SumoBridge:
         self._get_speed = self._fast("getSpeed")
         self._get_leader = self._fast("getLeader")  # raw: ("", -1.0) when there is no leader
         self._set_speed = self._fast("setSpeed")
+        count = getattr(getattr(api, "_libsumo", None), "vehicle_getIDCount", None)
+        self._id_count = count if count is not None else api.vehicle.getIDCount
         raw = getattr(getattr(api, "_libsumo", None), "lane_getLastStepVehicleIDs", None)
         self._get_lane_ids = raw if raw is not None else api.lane.getLastStepVehicleIDs
 
@@ -473,6 +476,17 @@ class SumoBridge:
                 nonempty.append(li)
                 counts.append(len(ids))
                 fronts.append(ids[-1])
+        if self.sparse_read and len(all_ids) < self._id_count():
+            # a vehicle outside the neighbourhood (never seen in the tests): read every lane
+            self.sparse_misses += 1
+            all_ids, nonempty, counts, fronts = [], [], [], []
+            for li, lid in enumerate(lane_ids):
+                ids = get_ids(lid)
+                if ids:
+                    all_ids.extend(ids)
+                    nonempty.append(li)
+                    counts.append(len(ids))
+                    fronts.append(ids[-1])
         if self.sparse_read and self.verify_sparse:
             every = [v for lid in lane_ids for v in get_ids(lid)]
             if sorted(every) != sorted(all_ids):
@@ -754,7 +768,7 @@ class SumoBridge:
     _snapshot_exclude = (
         # API handles and libsumo's raw bindings (re-bound by start(), unchanged by a restore)
         "api", "v", "sim", "_get_pos", "_get_speed", "_get_leader", "_set_speed",
-        "_get_lane_ids",
+        "_get_lane_ids", "_id_count",
         # static tables of the network (read once; nothing changes them)
         "lanes", "lane_index", "succ", "_lane_ids", "_drive_lanes", "_near",
     )

@@ -204,6 +204,7 @@ def test_sparse_lane_read_equals_reading_every_lane(net):
         eng.bridge.sparse_read = sparse
         eng.bridge.verify_sparse = True  # every step: the lanes read hold every vehicle
         res = eng.run()
+        assert eng.bridge.sparse_misses == 0  # the neighbourhood alone held every vehicle
         out.append((res.collisions.to_dict("list"), eng.bridge.state.pos.copy(),
                     eng.bridge.state.lane.copy(), res.vehicles["distance"].to_numpy()))
     assert out[0][0] == out[1][0]
