@@ -177,3 +177,43 @@ def test_a_run_stopped_inside_a_branch_keeps_the_runs_own_state(monkeypatch):
     # the partial results are the run's at the warning, not the branch's 3 s later
     assert res.metadata["simulated_time_s"] == pytest.approx(w["time"])
     assert len(res.collisions) == 0
+
+
+def _ring(**ov):
+    from cosim.scenario import load_scenario
+
+    return load_scenario(overrides={"mode": "dil", "fcw.algorithm": "camp", "duration": 60.0,
+                                    "fcw.counterfactual": True, **ov})
+
+
+def test_fused_and_staged_branches_agree_to_the_bit(monkeypatch):
+    """A branch runs the fused FCW step with the host's alert held and put back
+    (Engine._cf_hold / _cf_release); the staged path masks the host out of driver.alert.
+    Both must give every warning the same counterfactual columns."""
+    from cosim.engine import run
+    from cosim.fcw import counterfactual as cfm
+
+    fused = run(_ring())
+    orig = cfm.Counterfactuals._branches
+
+    def staged(self, todo):
+        saved, self.e._fcw_fused = self.e._fcw_fused, None
+        try:
+            return orig(self, todo)
+        finally:
+            self.e._fcw_fused = saved
+
+    monkeypatch.setattr(cfm.Counterfactuals, "_branches", staged)
+    slow = run(_ring())
+    assert fused.summary["counterfactual"]["branches"] > 5
+    pd.testing.assert_frame_equal(fused.warnings, slow.warnings, check_exact=True)
+
+
+def test_counterfactuals_with_realert():
+    from cosim.engine import run
+
+    res = run(_ring(**{"fcw.realert": True, "duration": 30.0}))
+    w = res.warnings
+    assert len(w) > 0 and (w["cf_branch_steps"] > 0).all()
+    assert set(w["cf_outcome"].astype(str)) <= {"prevented", "unavoidable", "unneeded",
+                                                "induced", "censored"}
