@@ -29,12 +29,11 @@ from cosim import stop as _stop
 from cosim.driver._kernels import stamp_where
 from cosim.driver.population import CLASSES, Population, sample_population
 from cosim.engine_kernel import (
-    BUILTIN,
     dil_step,
     dil_step_road,
     fcw_finish,
     fcw_prepare,
-    fcw_step,
+    fcw_step_for,
     observe_prep,
 )
 from cosim.fcw import host_alerts, rear_range
@@ -185,10 +184,8 @@ class Engine:
         if self.fcw_on and self.radio.estimate_kernel_args() is not None:
             g = getattr(self.fcw_eval, "bound", None)
             kernel, scalars = getattr(g, "kernel", None), getattr(g, "scalars", ())
-            # a built-in compiled twin runs inside fcw_step (by code, scalars as floats)
-            code = BUILTIN.get(kernel, -1) if kernel is not None else -1
-            self._fcw_fused = (kernel, scalars, code,
-                               np.array([float(x) for x in scalars], np.float64))
+            # a row algorithm (every built-in) runs compiled into its own fused FCW step
+            self._fcw_fused = (kernel, scalars, fcw_step_for(getattr(g, "row", None)))
         self._fcw_min_speed = float(sc.fcw.min_speed)
         self._alert_drivers = sc.mode == "dil" and sc.fcw.driver_response
         self._realert = bool(sc.fcw.realert)
@@ -659,11 +656,11 @@ class Engine:
         t = self.t
         held = self._cf_hold() if self._cf_suppress is not None else None  # a branch (issue 18)
         radio = self.radio
-        kernel, scalars, code, par = self._fcw_fused
+        kernel, scalars, step = self._fcw_fused
         ep = self.episodes
-        if code >= 0:  # a built-in algorithm: the whole step in one call
-            bad, hosts, targets, est, valid, rng_, ok, rows, accepted = fcw_step(
-                code, par, self._fcw_min_speed, ep.in_episode, ep.off_since, ep._threshold,
+        if step is not None:  # a row algorithm (every built-in): the whole step in one call
+            bad, hosts, targets, est, valid, rng_, ok, rows, accepted = step(
+                scalars, self._fcw_min_speed, ep.in_episode, ep.off_since, ep._threshold,
                 self._alert_drivers, self._realert, *self._alert_bf, on, st.leader, v, a, st.x, st.y, t,
                 *radio.estimate_kernel_args())
         else:

@@ -11,9 +11,10 @@ step less than calling them one by one (``bench_modes.py --modes dil,dil/staged`
 uses it whenever no row is scripted. The results are bit for bit those of the staged path
 (``tests/sumo/test_engine_kernel.py`` runs both).
 
-The FCW step is fused the same way: :func:`fcw_step` (hosts, the lazy radio's estimates,
-ranges, a built-in algorithm, alert flags, warning episodes, the drivers' alerts) in one call;
-for an algorithm without a built-in compiled twin (a user's numpy function or kernel) two calls
+The FCW step is fused the same way: ``fcw_step_for(row)(...)`` (hosts, the lazy radio's
+estimates, ranges, the algorithm, alert flags, warning episodes, the drivers' alerts) in one
+call, for an algorithm written as a row function (every built-in: :mod:`cosim.fcw.builtins`),
+which is compiled into it; for any other algorithm (a user's numpy function or kernel) two calls
 around it, :func:`fcw_prepare` and :func:`fcw_finish`. They replace ~12 Python-level operations
 a step.
 
@@ -21,7 +22,9 @@ numba's on-disk cache keys a function on its own file only, not on the functions
 other files: a change to one of the kernels they call would leave a stale compiled fused kernel
 behind. So they are built in closures over a digest of the called kernel files' sources,
 which numba's cache index includes (it hashes a closure's cell contents): edit a kernel and
-the next process recompiles the fused kernels.
+the next process recompiles the fused kernels. The fused FCW step of a row function is that
+closure's code specialised to the row (:func:`cosim.fcw._kernels.specialise`: the row's loop a
+global, the digest also covering the row's file).
 """
 
 from __future__ import annotations
@@ -46,15 +49,13 @@ from cosim.dynamics import _kernels as _yk
 from cosim.dynamics._kernels import step_kernel
 from cosim.fcw import _kernels as _fk
 from cosim.fcw._kernels import (
-    camp_kernel,
     episodes_update_kernel,
-    honda_kernel,
     host_alerts_kernel,
-    knipling_kernel,
-    mazda_kernel,
-    nhtsa_kernel,
-    nhtsa_level_kernel,
     rear_range_kernel,
+    row_digest,
+    row_loop,
+    row_tag,
+    specialise,
 )
 from cosim.network import _kernels as _nk
 from cosim.network._kernels import estimate_lazy
@@ -221,29 +222,6 @@ def _finish(hosts, alert_h, valid, v, min_speed, t, in_episode, off_since, thres
     return True, new_rows, out[:acc]
 
 
-@numba.njit(cache=True)
-def _builtin_alert(code, par, R, vF, aF, vL, aL):
-    """The built-in algorithm ``code`` (:data:`BUILTIN`) with its scalars ``par``."""
-    if code == 0:
-        return camp_kernel(R, vF, aF, vL, aL, par[0], par[1] != 0.0, par[2], par[3])
-    if code == 1:
-        return nhtsa_kernel(R, vF, aF, vL, aL, par[0], par[1], par[2], par[3], par[4], par[5])
-    if code == 2:
-        lev = nhtsa_level_kernel(R, vF, aF, vL, aL, par[0], par[1], par[2], par[3], par[4],
-                                 par[5], par[6], par[7])
-        return lev > 0
-    if code == 3:
-        return knipling_kernel(R, vF, aF, vL, aL, par[0], par[1], par[2], par[3], par[4])
-    if code == 4:
-        return honda_kernel(R, vF, aF, vL, aL, par[0], par[1])
-    return mazda_kernel(R, vF, aF, vL, aL, par[0], par[1], par[2], par[3], par[4])
-
-
-BUILTIN = {camp_kernel: 0, nhtsa_kernel: 1, nhtsa_level_kernel: 2, knipling_kernel: 3,
-           honda_kernel: 4, mazda_kernel: 5}
-"""The compiled twins :func:`fcw_step` runs itself, by code (their scalars as a float array)."""
-
-
 def _build_fcw(digest: int):
     # the kernels they call are module globals, not locals: a closure cell holding a numba
     # dispatcher would put the dispatcher's per-process id into the cache key (a recompile,
@@ -280,14 +258,14 @@ def _build_fcw(digest: int):
             ok = False
         return ok, new_rows, accepted
 
-    @numba.njit(cache=True)
-    def fcw_step(code, par, min_speed, in_episode, off_since, threshold, respond, realert, b, f, on,
+    def fcw_step(par, min_speed, in_episode, off_since, threshold, respond, realert, b, f, on,
                  leader, v, a, x, y, t, jlast, sub, sub_index, ring, ring_on, ring_j, seed,
                  comm2, per, nakagami, fading2, pairs, gap_hist, n_gap, phase, buf, buf_tref,
                  buf_slot, length, period, t0, timeout, constant_speed, max_curvature):
-        """fcw_prepare -> the built-in algorithm ``code`` -> fcw_finish in one call. Returns
-        fcw_prepare's ``bad, hosts, targets, est, valid, rng`` and fcw_finish's ``ok,
-        new_rows, accepted``."""
+        """fcw_prepare -> the algorithm (its row loop ``_ALERTS`` with the row's scalars
+        ``par``) -> fcw_finish in one call. Returns fcw_prepare's ``bad, hosts, targets, est,
+        valid, rng`` and fcw_finish's ``ok, new_rows, accepted``. A template: compiled per row
+        function by :func:`fcw_step_for`."""
         bad, hosts, targets, est, valid, rng, vh, ah = _prepare(
             on, leader, v, a, x, y, t, jlast, sub, sub_index, ring, ring_on, ring_j, seed,
             comm2, per, nakagami, fading2, pairs, gap_hist, n_gap, phase, buf, buf_tref,
@@ -295,7 +273,7 @@ def _build_fcw(digest: int):
         if bad >= 0 or digest < 0:
             none = np.zeros(0, np.int64)
             return bad, hosts, targets, est, valid, rng, True, none, none
-        alert_h = _builtin_alert(code, par, rng, vh, ah, est[2], est[3])
+        alert_h = _ALERTS(rng, vh, ah, est[2], est[3], par)  # noqa: F821 (a global of each step)
         ok, new_rows, accepted = _finish(hosts, alert_h, valid, v, min_speed, t, in_episode,
                                          off_since, threshold, respond, realert, b, f)
         return bad, hosts, targets, est, valid, rng, ok, new_rows, accepted
@@ -303,4 +281,29 @@ def _build_fcw(digest: int):
     return fcw_prepare, fcw_finish, fcw_step
 
 
-fcw_prepare, fcw_finish, fcw_step = _build_fcw(_DIGEST)
+fcw_prepare, fcw_finish, _FCW_STEP = _build_fcw(_DIGEST)
+
+_FCW_STEPS: dict = {}
+
+
+def fcw_digest(row) -> int:
+    """The digest in the closure of ``row``'s fused FCW step: the kernel sources' and the row's."""
+    h = hashlib.sha256(_DIGEST.to_bytes(8, "little") + row_digest(row).to_bytes(8, "little"))
+    return int.from_bytes(h.digest()[:7], "little")
+
+
+def fcw_step_for(row):
+    """The fused FCW step with the row function ``row`` (an algorithm's ``bound.row``, see
+    :func:`cosim.fcw._kernels.bind_loop`) compiled in, memoised; None for None (an algorithm
+    that is not a row function: the engine calls it between :func:`fcw_prepare` and
+    :func:`fcw_finish`). Called as ``step(par, min_speed, ...)`` with the row's scalars ``par``
+    (the bound algorithm's ``scalars``); the arguments after them are those of the template
+    ``fcw_step`` in :func:`_build_fcw`."""
+    if row is None:
+        return None
+    step = _FCW_STEPS.get(row)
+    if step is None:
+        step = specialise(_FCW_STEP, row_tag(row), fcw_digest(row),
+                          _ALERTS=row_loop(row, np.bool_))
+        _FCW_STEPS[row] = step
+    return step

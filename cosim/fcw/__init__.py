@@ -1,4 +1,5 @@
-"""Forward collision warning: pure vectorised algorithms (FCW.md) behind a registry.
+"""Forward collision warning: the algorithms (FCW.md; one row function each in
+:mod:`cosim.fcw.builtins`, numpy references in :mod:`cosim.fcw.algorithms`) behind a registry.
 
 ``registry.get(name)(R, vF, aF, vL, aL, params)`` evaluates an algorithm for all hosts;
 ``registry.evaluator(fcw_params)`` binds the scenario's selection; ``AlertEpisodes`` decides which

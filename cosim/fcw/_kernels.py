@@ -1,44 +1,57 @@
-"""Compiled (numba) kernels of the built-in FCW algorithms: one call per evaluation.
+"""Compiled (numba) machinery of the FCW algorithms: one row loop for every algorithm, the
+warning episodes, the host alerts and the range kernels.
 
-Each kernel is a row-by-row transcription of the numpy reference in
-:mod:`cosim.fcw.algorithms` with the same floating-point operations in the same order (numba
-without ``fastmath``: no re-association, no fused multiply-add), so alerts are identical and the
-warning ranges / miss distances equal the reference to the last bit in practice (tests assert
-``rtol=1e-12``). The numpy functions stay the readable reference and the way to add an algorithm
-of one's own (:mod:`cosim.fcw.registry`).
+**Row algorithms.** A built-in algorithm is one scalar *row function* (:mod:`cosim.fcw.builtins`)
+``row(R, vF, aF, vL, aL, *scalars) -> bool`` (or an integer level, or a float for a range) of
+one host with finite inputs and speeds already clamped at 0; :func:`row_algorithm` compiles it
+(numba ``njit``, no ``fastmath``: no re-association, no fused multiply-add) and says under
+which names and params classes it is registered. :func:`row_loop` is the one kernel loop over
+all hosts: a row with a non-finite input gets the fill value (False, 0 or NaN), every other
+row ``row(R[i], max(vF[i], 0), aF[i], max(vL[i], 0), aL[i], *scalars)``. It is written once
+and *specialised* per row function (:func:`specialise`): numba compiles the row into the loop
+(a direct, inlinable call; measured: passing the row as a numba first-class function costs
+~60 % more per row and ~0.4 ms per call at the Python boundary, issue 16). The same row is
+compiled into the engine's fused FCW step the same way
+(:func:`cosim.engine_kernel.fcw_step_for`).
 
-Kernel contract: ``R, vF, aF, vL, aL`` are (n,) float64 arrays (same length); scalars are
-float64 parameters; the output is a new (n,) bool (or int8 level) array. A row with a
-non-finite input never alerts. Negative speeds are treated as 0 (as in the reference).
+Why specialisations are built as they are: numba's on-disk cache keys a function on its own
+bytecode, its source file's time stamp and its closure cells, not on the functions it calls
+nor on its globals. A dispatcher in a closure cell carries a per-process id (a recompile in
+every process), and a dispatcher passed as an argument is a "dynamic global" (not cacheable at
+all). So a specialisation is the template's code with the row as a *global* of its own globals
+dict, a qualified name of its own (its own cache file), and one closure cell: a digest of the
+row's source file and of this file, so that editing the row recompiles its loops in the next
+process.
 
-The ``bind_*`` functions take a params dataclass and return ``f(R, vF, aF, vL, aL) -> (n,)``:
-the parameters are read once at binding, so a call costs one dispatch into compiled code plus the
-conversion of the inputs to contiguous float64 (a no-op for float64 arrays).
+Kernel contract (every loop): ``R, vF, aF, vL, aL`` are (n,) float64 arrays (same length),
+``par`` the tuple of the row's scalars; the output is a new (n,) array.
 """
 
 from __future__ import annotations
 
+import hashlib
+import inspect
 import math
+import types
 from collections.abc import Callable
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
 
 import numba
 import numpy as np
 
-FT = 0.3048
-"""one foot in m (exact); same constant as cosim.fcw.algorithms.FT"""
-G = 9.80665
-"""standard gravity, m/s^2"""
-MPH = 0.44704
-"""one mile per hour in m/s (exact)"""
-
-_INF = math.inf
 _F64 = np.float64
 
 _jit = numba.njit(cache=True, nogil=True)
 
 
+# --------------------------------------------------------------------------------------------
+# scalar helpers for row functions (np.minimum / np.maximum semantics: NaN propagates)
+
+
 @numba.njit(cache=True)
-def _fmin(a, b):
+def fmin(a, b):
     """np.minimum for two floats (NaN propagates)."""
     if a != a:
         return a
@@ -48,7 +61,7 @@ def _fmin(a, b):
 
 
 @numba.njit(cache=True)
-def _fmax(a, b):
+def fmax(a, b):
     """np.maximum for two floats (NaN propagates)."""
     if a != a:
         return a
@@ -58,251 +71,103 @@ def _fmax(a, b):
 
 
 @numba.njit(cache=True)
+def stop_time(v0, a):
+    """Time to stop from speed v0 at constant acceleration a (inf if a >= 0)."""
+    if a < 0.0:
+        return v0 / (-a)
+    return math.inf
+
+
+@numba.njit(cache=True)
 def _finite5(r, vf, af, vl, al):
     return (math.isfinite(r) and math.isfinite(vf) and math.isfinite(af)
             and math.isfinite(vl) and math.isfinite(al))
 
 
-@numba.njit(cache=True)
-def _stop_time(v0, a):
-    """Time to stop at constant a (inf if a >= 0), as travel() computes it."""
-    if a < 0.0:
-        return v0 / (-a)
-    return _INF
-
-
 # --------------------------------------------------------------------------------------------
-# CAMP
+# the row loop and its specialisations
 
 
-@numba.njit(cache=True)
-def _camp_rw(vF, aF, vL, aL, delay, ft_set, min_decel, moving_speed):
-    """CAMP warning range R_w (m) of one valid row; speeds already clamped at 0."""
-    te = _fmin(delay, _stop_time(vF, aF))
-    sF = vF * te + 0.5 * aF * te * te
-    vFp = _fmax(vF + aF * te, 0.0)
-    te = _fmin(delay, _stop_time(vL, aL))
-    sL = vL * te + 0.5 * aL * te * te
-    vLp = _fmax(vL + aL * te, 0.0)
-    r_d = sF - sL
-    closing = vFp - vLp
-    moving = 1.0 if vL > moving_speed else 0.0
-    if ft_set:
-        d = -5.308 + 0.685 * (aL / FT) + 2.570 * moving - 0.086 * (closing / FT)
-        d_req = d * FT
-    else:
-        d = -0.164 + 0.668 * (aL / G) - 0.00368 * (closing / MPH) + 0.078 * moving
-        d_req = d * G
-    Dh = _fmax(-d_req, min_decel)
-    DL = _fmax(-aL, 0.0)
-    if closing <= 0.0:
-        bor = 0.0
-    elif vLp <= 0.0:
-        bor = vFp * vFp / (2.0 * Dh)
-    else:
-        dd = Dh - DL
-        ddp = dd if dd > 0.0 else 1.0
-        t_eq = closing / ddp
-        t_lead_stop = vLp / DL if DL > 0.0 else _INF
-        if DL == 0.0 or (dd > 0.0 and t_eq <= t_lead_stop):
-            bor = closing * closing / (2.0 * ddp)
-        else:
-            bor = vFp * vFp / (2.0 * Dh) - vLp * vLp / (2.0 * (DL if DL > 0.0 else 1.0))
-    return _fmax(0.0, bor + r_d)
+def _build_loop(digest: int):
+    def row_loop(R, vF, aF, vL, aL, par):
+        """The row function ``_ROW`` over every host: (n,) ``_DTYPE``, ``_FILL`` where an
+        input is not finite."""
+        n = R.shape[0]
+        out = np.full(n, _FILL, _DTYPE)  # noqa: F821 (globals of the specialisation)
+        for i in range(n):
+            r = R[i]
+            vf = vF[i]
+            af = aF[i]
+            vl = vL[i]
+            al = aL[i]
+            if _finite5(r, vf, af, vl, al):
+                out[i] = _ROW(r, fmax(vf, 0.0), af, fmax(vl, 0.0), al, *par)  # noqa: F821
+        if digest < 0:  # never; the digest in the closure is in numba's cache key
+            out[:] = _FILL  # noqa: F821
+        return out
+
+    return row_loop
 
 
-@_jit
-def camp_warning_range_kernel(R, vF, aF, vL, aL, delay, ft_set, min_decel, moving_speed):
-    """(n,) float64 R_w (m), NaN for invalid rows. See cosim.fcw.algorithms.camp_warning_range."""
-    n = R.shape[0]
-    out = np.empty(n, np.float64)
-    for i in range(n):
-        if not _finite5(R[i], vF[i], aF[i], vL[i], aL[i]):
-            out[i] = np.nan
-            continue
-        out[i] = _camp_rw(_fmax(vF[i], 0.0), aF[i], _fmax(vL[i], 0.0), aL[i],
-                          delay, ft_set, min_decel, moving_speed)
-    return out
+_ROW_LOOP = _build_loop(0)
 
 
-@_jit
-def camp_kernel(R, vF, aF, vL, aL, delay, ft_set, min_decel, moving_speed):
-    """(n,) bool: R <= R_w. See cosim.fcw.algorithms.camp."""
-    n = R.shape[0]
-    out = np.empty(n, np.bool_)
-    for i in range(n):
-        if not _finite5(R[i], vF[i], aF[i], vL[i], aL[i]):
-            out[i] = False
-            continue
-        rw = _camp_rw(_fmax(vF[i], 0.0), aF[i], _fmax(vL[i], 0.0), aL[i],
-                      delay, ft_set, min_decel, moving_speed)
-        out[i] = R[i] <= rw
-    return out
+def specialise(template: Callable, tag: str, digest: int, nogil: bool = False, **globs: Any):
+    """``numba.njit(cache=True, nogil=nogil)`` of ``template`` (a Python function whose only
+    free variable is ``digest``) with ``globs`` added to its globals, ``digest`` in its closure
+    and ``<qualname>.<tag>`` as its name (its cache file). ``globs`` are compile-time constants
+    (numba freezes globals): row functions, dtypes, other kernels."""
+    if template.__code__.co_freevars != ("digest",):
+        raise ValueError(f"{template.__qualname__}: the template's only free variable must be "
+                         f"'digest', got {template.__code__.co_freevars}")
+    g = dict(template.__globals__)
+    g.update(globs)
+    f = types.FunctionType(template.__code__, g, template.__name__, template.__defaults__,
+                           (types.CellType(int(digest)),))
+    f.__qualname__ = f"{template.__qualname__}.{tag}"
+    f.__module__ = template.__module__
+    f.__doc__ = template.__doc__
+    return numba.njit(cache=True, nogil=nogil)(f)
 
 
-# --------------------------------------------------------------------------------------------
-# NHTSA
+def _file_bytes(obj: Any) -> bytes:
+    try:
+        return Path(inspect.getsourcefile(obj) or "").read_bytes()
+    except (OSError, TypeError):  # no source file (an interactive definition): its bytecode
+        code = getattr(obj, "__code__", None)
+        return b"" if code is None else code.co_code + repr(code.co_consts).encode()
 
 
-@numba.njit(cache=True)
-def _gap(t, R, vF, aF, vL, aL, td, A, tsF1, tsL, vF1):
-    te = _fmin(t, tsL)
-    sL = te * (vL + (0.5 * aL) * te)
-    te = _fmin(_fmin(t, td), tsF1)
-    s1 = te * (vF + (0.5 * aF) * te)
-    te = _fmin(_fmax(t - td, 0.0), vF1 / A)
-    s2 = te * (vF1 - (0.5 * A) * te)
-    return (R + sL) - (s1 + s2)
+def row_digest(row) -> int:
+    """A digest (int64) of the row function's source file and of this file."""
+    h = hashlib.sha256(Path(__file__).read_bytes())
+    h.update(_file_bytes(getattr(row, "py_func", row)))
+    return int.from_bytes(h.digest()[:7], "little")
 
 
-@numba.njit(cache=True)
-def _miss(R, vF, aF, vL, aL, A, td):
-    """NHTSA miss distance of one valid row (speeds clamped at 0), FCW.md section 2."""
-    tsF1 = _stop_time(vF, aF)
-    tsL = _stop_time(vL, aL)
-    da1 = aL - aF
-    t1 = (vF - vL) / da1 if da1 > 0.0 else _INF
-    if not (t1 > 0.0 and t1 < td and t1 < tsF1 and t1 < tsL):
-        t1 = _INF
-    te = _fmin(td, tsF1)
-    vF1 = _fmax(vF + aF * te, 0.0)
-    te = _fmin(td, tsL)
-    vL1 = _fmax(vL + aL * te, 0.0)
-    host_stop = tsF1 if tsF1 <= td else td + vF1 / A
-    da2 = aL + A
-    s2 = (vF1 - vL1) / da2 if da2 > 0.0 else _INF
-    t2 = td + s2
-    if not (s2 > 0.0 and t2 < host_stop and t2 < tsL):
-        t2 = _INF
-    m = _INF
-    if math.isfinite(td):
-        m = _fmin(m, _gap(td, R, vF, aF, vL, aL, td, A, tsF1, tsL, vF1))
-    if math.isfinite(t1):
-        m = _fmin(m, _gap(t1, R, vF, aF, vL, aL, td, A, tsF1, tsL, vF1))
-    if math.isfinite(t2):
-        m = _fmin(m, _gap(t2, R, vF, aF, vL, aL, td, A, tsF1, tsL, vF1))
-    if math.isfinite(host_stop):
-        m = _fmin(m, _gap(host_stop, R, vF, aF, vL, aL, td, A, tsF1, tsL, vF1))
-    return _fmin(R, m)
+def row_tag(row) -> str:
+    """A name for the row's specialisations (module and function name, as identifiers)."""
+    f = getattr(row, "py_func", row)
+    return "".join(c if c.isalnum() else "_" for c in f"{f.__module__}__{f.__qualname__}")
 
 
-@_jit
-def nhtsa_miss_kernel(R, vF, aF, vL, aL, A, delay, delay_braking, braking_decel):
-    """(n,) float64 miss distance (m), NaN for invalid rows. A: float64 scalar (m/s^2)."""
-    n = R.shape[0]
-    out = np.empty(n, np.float64)
-    for i in range(n):
-        if not _finite5(R[i], vF[i], aF[i], vL[i], aL[i]):
-            out[i] = np.nan
-            continue
-        a_f = aF[i]
-        td = delay_braking if a_f <= -braking_decel else delay
-        out[i] = _miss(R[i], _fmax(vF[i], 0.0), a_f, _fmax(vL[i], 0.0), aL[i], A, td)
-    return out
+_LOOPS: dict[tuple[Any, str], Any] = {}
 
 
-@_jit
-def nhtsa_kernel(R, vF, aF, vL, aL, A, delay, delay_braking, braking_decel, th_base, lookahead):
-    """(n,) bool: miss distance <= threshold_base + lookahead * max(vF, 0)."""
-    n = R.shape[0]
-    out = np.empty(n, np.bool_)
-    for i in range(n):
-        if not _finite5(R[i], vF[i], aF[i], vL[i], aL[i]):
-            out[i] = False
-            continue
-        v_f = _fmax(vF[i], 0.0)
-        a_f = aF[i]
-        td = delay_braking if a_f <= -braking_decel else delay
-        th = th_base + lookahead * v_f
-        out[i] = _miss(R[i], v_f, a_f, _fmax(vL[i], 0.0), aL[i], A, td) <= th
-    return out
-
-
-@_jit
-def nhtsa_level_kernel(R, vF, aF, vL, aL, A1, A2, A3, delay, delay_braking, braking_decel,
-                       th_base, lookahead):
-    """(n,) int8: the most severe of the three settings (A1 early .. A3 imminent) that fires."""
-    n = R.shape[0]
-    out = np.zeros(n, np.int8)
-    for i in range(n):
-        if not _finite5(R[i], vF[i], aF[i], vL[i], aL[i]):
-            continue
-        v_f = _fmax(vF[i], 0.0)
-        v_l = _fmax(vL[i], 0.0)
-        a_f = aF[i]
-        td = delay_braking if a_f <= -braking_decel else delay
-        th = th_base + lookahead * v_f
-        lev = 0
-        if _miss(R[i], v_f, a_f, v_l, aL[i], A1, td) <= th:
-            lev = 1
-        if _miss(R[i], v_f, a_f, v_l, aL[i], A2, td) <= th:
-            lev = 2
-        if _miss(R[i], v_f, a_f, v_l, aL[i], A3, td) <= th:
-            lev = 3
-        out[i] = lev
-    return out
-
-
-# --------------------------------------------------------------------------------------------
-# Knipling, Honda, Mazda
-
-
-@_jit
-def knipling_kernel(R, vF, aF, vL, aL, delay, host_decel, max_range, stopped_speed,
-                    lead_braking_decel):
-    """(n,) bool. See cosim.fcw.algorithms.knipling."""
-    n = R.shape[0]
-    out = np.empty(n, np.bool_)
-    for i in range(n):
-        if not _finite5(R[i], vF[i], aF[i], vL[i], aL[i]):
-            out[i] = False
-            continue
-        v_f = _fmax(vF[i], 0.0)
-        v_l = _fmax(vL[i], 0.0)
-        a_l = aL[i]
-        DL = _fmax(-a_l, 0.0)
-        lead_term = v_l * v_l / (2.0 * DL) if (v_l >= stopped_speed and DL > 0.0) else 0.0
-        rw = v_f * delay + v_f * v_f / (2.0 * host_decel) - lead_term
-        rw = _fmin(_fmax(rw, 0.0), max_range)
-        threat = (v_l < stopped_speed and v_f > v_l) or (v_l < v_f and a_l < -lead_braking_decel)
-        out[i] = threat and rw >= R[i]
-    return out
-
-
-@_jit
-def honda_kernel(R, vF, aF, vL, aL, time_gain, offset):
-    """(n,) bool. See cosim.fcw.algorithms.honda."""
-    n = R.shape[0]
-    out = np.empty(n, np.bool_)
-    for i in range(n):
-        if not _finite5(R[i], vF[i], aF[i], vL[i], aL[i]):
-            out[i] = False
-            continue
-        vrel = _fmax(vF[i], 0.0) - _fmax(vL[i], 0.0)
-        out[i] = vrel > 0.0 and time_gain * vrel + offset >= R[i]
-    return out
-
-
-@_jit
-def mazda_kernel(R, vF, aF, vL, aL, a1, a2, t1, t2, d0):
-    """(n,) bool. See cosim.fcw.algorithms.mazda."""
-    n = R.shape[0]
-    out = np.empty(n, np.bool_)
-    for i in range(n):
-        if not _finite5(R[i], vF[i], aF[i], vL[i], aL[i]):
-            out[i] = False
-            continue
-        v = _fmax(vF[i], 0.0)
-        v_l = _fmax(vL[i], 0.0)
-        vrel = v - v_l
-        w = v - vrel
-        d = 0.5 * (v * v / a1 - w * w / a2) + v * t1 + vrel * t2 + d0
-        out[i] = v > v_l and d >= R[i]
-    return out
-
-
-# --------------------------------------------------------------------------------------------
-# binding: params dataclass -> f(R, vF, aF, vL, aL)
+def row_loop(row, dtype=np.bool_, fill: Any = None):
+    """The row loop specialised to ``row`` with output ``dtype`` (memoised):
+    ``loop(R, vF, aF, vL, aL, par) -> (n,) dtype``. ``fill`` (default False / 0 / NaN) is the
+    value of rows with a non-finite input."""
+    dt = np.dtype(dtype)
+    key = (row, dt.str)
+    loop = _LOOPS.get(key)
+    if loop is None:
+        if fill is None:
+            fill = math.nan if dt.kind == "f" else (False if dt.kind == "b" else 0)
+        loop = specialise(_ROW_LOOP, f"{row_tag(row)}__{dt.kind}{dt.itemsize}",
+                          row_digest(row), nogil=True, _ROW=row, _DTYPE=dt.type, _FILL=fill)
+        _LOOPS[key] = loop
+    return loop
 
 
 def _prepare(R, vF, aF, vL, aL):
@@ -316,7 +181,11 @@ def _prepare(R, vF, aF, vL, aL):
     return [np.ascontiguousarray(x.reshape(-1)) for x in b], shape
 
 
-def _bind(kernel, *scalars) -> Callable[..., np.ndarray]:
+def bind_loop(loop, par: tuple, row=None) -> Callable[..., np.ndarray]:
+    """``f(R, vF, aF, vL, aL) -> loop(..., par)`` for any array-likes that broadcast (the
+    output has their broadcast shape). ``f.kernel`` is the loop, ``f.scalars`` the tuple
+    ``par``, ``f.row`` the row function (what the engine's fused step compiles in)."""
+
     def f(R, vF, aF, vL, aL):
         asc = np.ascontiguousarray
         R = asc(R, dtype=_F64)
@@ -326,75 +195,80 @@ def _bind(kernel, *scalars) -> Callable[..., np.ndarray]:
         aL = asc(aL, dtype=_F64)
         n = R.shape
         if len(n) == 1 and vF.shape == n and aF.shape == n and vL.shape == n and aL.shape == n:
-            return kernel(R, vF, aF, vL, aL, *scalars)
+            return loop(R, vF, aF, vL, aL, par)
         xs, shape = _prepare(R, vF, aF, vL, aL)
-        return kernel(*xs, *scalars).reshape(shape)
+        return loop(*xs, par).reshape(shape)
 
-    f.kernel = kernel  # type: ignore[attr-defined]
-    f.scalars = scalars  # type: ignore[attr-defined]
+    f.kernel = loop  # type: ignore[attr-defined]
+    f.scalars = par  # type: ignore[attr-defined]
+    f.row = row  # type: ignore[attr-defined]
     return f
 
 
-@_jit
-def none_kernel(R, vF, aF, vL, aL):
-    """(n,) bool, all False (the ``none`` algorithm)."""
-    return np.zeros(R.shape[0], np.bool_)
+def scalars_tuple(xs) -> tuple:
+    """A row's scalars as the loops take them: a tuple of floats (bools stay bools)."""
+    return tuple(bool(x) if isinstance(x, bool | np.bool_) else float(x) for x in xs)
 
 
-def bind_none(params) -> Callable[..., np.ndarray]:
-    return _bind(none_kernel)
+@dataclass(frozen=True, eq=False)
+class RowAlgorithm:
+    """A row function with what the registry needs to register it (:func:`row_algorithm`)."""
+
+    row: Any
+    """the compiled row function ``row(R, vF, aF, vL, aL, *scalars)``"""
+    names: dict[str, type]
+    """registered name -> its params class (one row may serve several settings)"""
+    scalars: Callable[[Any], tuple] | None = None
+    """params -> the row's scalars in its argument order; None: the params fields named like
+    the row's arguments after the five inputs"""
+    output: Any = np.bool_
+    """the row's output dtype: bool (an alert) or an integer (an alert level, alerting > 0)"""
+    reference: Callable[..., Any] | None = None
+    """an independent numpy implementation ``f(R, vF, aF, vL, aL, params)`` (the test oracle,
+    ``backend="numpy"``), or None"""
+    arg_names: tuple[str, ...] = field(default=(), init=False)
+
+    def __post_init__(self) -> None:
+        names = tuple(inspect.signature(self.row.py_func).parameters)[5:]
+        object.__setattr__(self, "arg_names", names)
+
+    def scalars_of(self, params: Any) -> tuple:
+        """The row's scalars for ``params`` (floats; bools stay bools)."""
+        if self.scalars is not None:
+            xs = self.scalars(params)
+        else:
+            xs = [getattr(params, n) for n in self.arg_names]
+        return scalars_tuple(xs)
+
+    def loop(self):
+        """The row loop with the row's output dtype."""
+        return row_loop(self.row, self.output)
+
+    def bind(self, params: Any) -> Callable[..., np.ndarray]:
+        """``f(R, vF, aF, vL, aL) -> (n,)`` with ``params`` bound (:func:`bind_loop`)."""
+        return bind_loop(self.loop(), self.scalars_of(params), self.row)
+
+    def __call__(self, R, vF, aF, vL, aL, params: Any) -> np.ndarray:
+        """Vectorised over hosts, as a numpy algorithm ``f(R, vF, aF, vL, aL, params)``."""
+        return self.bind(params)(R, vF, aF, vL, aL)
 
 
-def bind_camp(params) -> Callable[..., np.ndarray]:
-    return _bind(camp_kernel, float(params.delay), params.coefficients == "ft",
-                 float(params.min_decel), float(params.moving_speed))
+def compile_row(func: Callable) -> Any:
+    """A row function (or a helper of row functions) compiled with numba, not cached itself:
+    the loops that call it are cached, keyed on a digest of its file."""
+    return numba.njit(nogil=True)(func)
 
 
-def bind_nhtsa(params) -> Callable[..., np.ndarray]:
-    return _bind(nhtsa_kernel, float(params.decel), float(params.delay),
-                 float(params.delay_braking), float(params.braking_decel),
-                 float(params.threshold_base), float(params.lookahead))
+def row_algorithm(names: dict[str, type], *, scalars: Callable[[Any], tuple] | None = None,
+              output: Any = np.bool_, reference: Callable[..., Any] | None = None):
+    """Decorator: the row function becomes a :class:`RowAlgorithm` registered under ``names``
+    (name -> params class) by :func:`cosim.fcw.registry.register_row`. See
+    :mod:`cosim.fcw.builtins`."""
 
+    def wrap(func: Callable) -> RowAlgorithm:
+        return RowAlgorithm(compile_row(func), dict(names), scalars, output, reference)
 
-def bind_nhtsa_level(params) -> Callable[..., np.ndarray]:
-    a1, a2, a3 = (float(a) for a in params.levels)
-    return _bind(nhtsa_level_kernel, a1, a2, a3, float(params.delay),
-                 float(params.delay_braking), float(params.braking_decel),
-                 float(params.threshold_base), float(params.lookahead))
-
-
-def bind_knipling(params) -> Callable[..., np.ndarray]:
-    return _bind(knipling_kernel, float(params.delay), float(params.host_decel),
-                 float(params.max_range), float(params.stopped_speed),
-                 float(params.lead_braking_decel))
-
-
-def bind_honda(params) -> Callable[..., np.ndarray]:
-    return _bind(honda_kernel, float(params.time_gain), float(params.offset))
-
-
-def bind_mazda(params) -> Callable[..., np.ndarray]:
-    return _bind(mazda_kernel, float(params.a1), float(params.a2), float(params.t1),
-                 float(params.t2), float(params.d0))
-
-
-# float-valued companions (for tests against the reference's ranges / miss distances)
-
-def camp_warning_range(R, vF, aF, vL, aL, params) -> np.ndarray:
-    """Kernel version of cosim.fcw.algorithms.camp_warning_range (same shapes, NaN invalid)."""
-    xs, shape = _prepare(R, vF, aF, vL, aL)
-    out = camp_warning_range_kernel(*xs, float(params.delay), params.coefficients == "ft",
-                                    float(params.min_decel), float(params.moving_speed))
-    return out if shape is None else out.reshape(shape)
-
-
-def nhtsa_miss_distance(R, vF, aF, vL, aL, params, decel=None) -> np.ndarray:
-    """Kernel version of cosim.fcw.algorithms.nhtsa_miss_distance (scalar ``decel`` only)."""
-    xs, shape = _prepare(R, vF, aF, vL, aL)
-    A = float(params.decel if decel is None else decel)
-    out = nhtsa_miss_kernel(*xs, A, float(params.delay), float(params.delay_braking),
-                            float(params.braking_decel))
-    return out if shape is None else out.reshape(shape)
+    return wrap
 
 
 # --------------------------------------------------------------------------------------------

@@ -28,9 +28,11 @@ Choices made here (FCW.md leaves them open):
   (a host much faster than a lead that brakes gently); R_w is clipped to 100 m.
 - Honda and Mazda (FCW.md section 4 extras) alert only while closing (v_F > v_L).
 
-These numpy functions are the readable reference. The registry evaluates the built-ins with the
-compiled row-by-row transcriptions in :mod:`cosim.fcw._kernels` (same operations in the same
-order; identical alerts, tested on generated states); ``backend="numpy"`` selects these.
+These numpy functions are an independent reference, the test oracle of the algorithms. The
+algorithms themselves are the row functions of :mod:`cosim.fcw.builtins` (one host at a time,
+the same operations in the same order; identical alerts, tested on generated states), which the
+registry evaluates and the engine compiles into its fused FCW step; ``backend="numpy"`` selects
+these functions instead. A new built-in needs no function here.
 """
 
 from __future__ import annotations

@@ -26,12 +26,26 @@ The function must be pure and vectorised: ``f(R, vF, aF, vL, aL, params) -> (n,)
 non-finite input (no tracked leader) never alert: :meth:`Algorithm.__call__` masks them, so a
 user function need not handle NaN itself.
 
-Compiled kernels: the built-in algorithms also carry a compiled (numba) kernel
-(:mod:`cosim.fcw._kernels`), used by default (``backend="auto"``); ``backend="numpy"`` runs the
-numpy reference function instead (same results; tests assert it). A user algorithm may pass
-``kernel=`` to :func:`register`: a binder ``kernel(params) -> g(R, vF, aF, vL, aL)`` returning
-what ``func`` returns but with NaN rows already 0/False (the registry does not mask a kernel's
-output). Without it, the numpy function is used.
+Or as a compiled row function of one host (finite inputs, speeds clamped at 0; the arguments
+after the five inputs are the params fields of the same names): it then runs in the engine's
+fused FCW step as the built-ins do (:mod:`cosim.fcw.builtins`)::
+
+    @registry.row_algorithm({"ttc-3s": TtcParams})
+    def ttc_row(R, vF, aF, vL, aL, ttc_min):
+        closing = vF - vL
+        return closing > 0.0 and ttc_min * closing >= R
+
+    registry.register_row("ttc-3s", ttc_row)
+
+Compiled algorithms: a built-in is a scalar row function (:mod:`cosim.fcw.builtins`) registered
+with :func:`register_row`; the registry evaluates it with the compiled row loop by default
+(``backend="auto"``), and the engine compiles the same row into its fused FCW step.
+``backend="numpy"`` runs the algorithm's independent numpy reference (:mod:`cosim.fcw.algorithms`;
+same results, tests assert it). A user algorithm may also pass ``kernel=`` to :func:`register`: a
+binder ``kernel(params) -> g(R, vF, aF, vL, aL)`` returning what ``func`` returns but with NaN rows
+already 0/False (the registry does not mask a kernel's output). Without it, the numpy function
+is used; either way the engine calls it between its two fused calls (``fcw_prepare``,
+``fcw_finish``).
 """
 
 from __future__ import annotations
@@ -45,8 +59,12 @@ import numpy as np
 
 from cosim.config import ConfigError
 from cosim.fcw import _kernels as _k
-from cosim.fcw import algorithms as _alg
+from cosim.fcw import builtins as _builtins
 from cosim.fcw import params as _p
+from cosim.fcw._kernels import row_algorithm
+
+__all__ = ["Algorithm", "UnknownAlgorithmError", "check_name", "evaluator", "get", "names",
+           "params_for", "register", "register_row", "row_algorithm", "unregister"]
 
 
 class UnknownAlgorithmError(KeyError):
@@ -66,6 +84,8 @@ class Algorithm:
     default_params: Any
     kernel: Callable[[Any], Callable[..., np.ndarray]] | None = None
     """binder ``kernel(params) -> g(R, vF, aF, vL, aL)`` of a compiled implementation, or None"""
+    row: _k.RowAlgorithm | None = None
+    """the row function (:func:`register_row`), or None for a vectorised function"""
 
     def bind(self, params: Any = None, backend: str = "auto") -> Callable[..., np.ndarray]:
         """``g(R, vF, aF, vL, aL) -> (n,)`` output (as :meth:`__call__`) with ``params`` bound.
@@ -139,6 +159,10 @@ def register(
     Raises ValueError for a duplicate or empty name, TypeError for a non-callable function or a
     params class that is not a dataclass.
     """
+    return _register(name, func, params_cls, default=default, kernel=kernel)
+
+
+def _register(name, func, params_cls, *, default=None, kernel=None, row=None) -> Algorithm:
     if not isinstance(name, str) or not name.strip():
         raise ValueError(f"FCW algorithm name must be a non-empty string, got {name!r}")
     if name in _REGISTRY:
@@ -156,9 +180,24 @@ def register(
         )
     if kernel is not None and not callable(kernel):
         raise TypeError(f"FCW algorithm {name!r}: kernel must be callable, got {kernel!r}")
-    algo = Algorithm(name, func, params_cls, default_params, kernel)
+    algo = Algorithm(name, func, params_cls, default_params, kernel, row)
     _REGISTRY[name] = algo
     return algo
+
+
+def register_row(name: str, row: _k.RowAlgorithm, params_cls: type | None = None, *,
+                 default: Any = None) -> Algorithm:
+    """Register a row algorithm (:func:`cosim.fcw._kernels.row_algorithm`, as the built-ins of
+    :mod:`cosim.fcw.builtins`) under ``name`` with ``params_cls`` (default: the class its
+    decorator gives for ``name``). Its compiled row loop is the kernel; its numpy function is
+    its ``reference`` when it has one, else the same loop. The engine compiles the row into its
+    fused FCW step."""
+    if not isinstance(row, _k.RowAlgorithm):
+        raise TypeError(f"FCW algorithm {name!r}: row must be a RowAlgorithm "
+                        f"(cosim.fcw.registry.row_algorithm), got {row!r}")
+    params_cls = row.names.get(name) if params_cls is None else params_cls
+    func = row.reference if row.reference is not None else row
+    return _register(name, func, params_cls, default=default, kernel=row.bind, row=row)
 
 
 def unregister(name: str) -> None:
@@ -210,21 +249,14 @@ def evaluator(fcw: _p.FcwParams, backend: str = "auto") -> Callable[..., np.ndar
         return out if out.dtype == bool else np.asarray(out) > 0
 
     evaluate.__name__ = f"fcw_{fcw.algorithm.replace('-', '_')}"
-    evaluate.bound = g  # type: ignore[attr-defined]  # its .kernel/.scalars: the compiled twin
+    evaluate.bound = g  # type: ignore[attr-defined]  # .kernel, .scalars, .row: see _kernels.bind_loop
     return evaluate
 
 
 def _register_builtins() -> None:
-    register("none", _alg.no_warning, _p.NoneParams, kernel=_k.bind_none)
-    register("camp", _alg.camp, _p.CampParams, kernel=_k.bind_camp)
-    register("camp-alt", _alg.camp, _p.CampAltParams, kernel=_k.bind_camp)
-    register("nhtsa", _alg.nhtsa_level, _p.NhtsaLevelsParams, kernel=_k.bind_nhtsa_level)
-    register("nhtsa-early", _alg.nhtsa, _p.NhtsaEarlyParams, kernel=_k.bind_nhtsa)
-    register("nhtsa-intermediate", _alg.nhtsa, _p.NhtsaIntermediateParams, kernel=_k.bind_nhtsa)
-    register("nhtsa-imminent", _alg.nhtsa, _p.NhtsaImminentParams, kernel=_k.bind_nhtsa)
-    register("knipling", _alg.knipling, _p.KniplingParams, kernel=_k.bind_knipling)
-    register("honda", _alg.honda, _p.HondaParams, kernel=_k.bind_honda)
-    register("mazda", _alg.mazda, _p.MazdaParams, kernel=_k.bind_mazda)
+    for row in _builtins.ALGORITHMS:
+        for name in row.names:
+            register_row(name, row)
 
 
 _register_builtins()

@@ -10,8 +10,8 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from cosim.fcw import AlertEpisodes, FcwParams, registry
-from cosim.fcw import _kernels as K
 from cosim.fcw import algorithms as alg
+from cosim.fcw import builtins as K
 from cosim.fcw import params as p
 
 G = 9.80665

@@ -134,3 +134,37 @@ def test_episodes_zero_holdoff_counts_every_rising_edge_and_reset():
     assert ep.update(0.6, np.array([True]))[0]
     with pytest.raises(ValueError, match="holdoff"):
         AlertEpisodes(1, -1.0)
+
+
+def test_user_row_algorithm_runs_compiled_and_fused():
+    """A row function registered by a user: its loop is the kernel (numpy callers), the same
+    row compiles into the engine's fused FCW step, and it equals the vectorised rule."""
+    from cosim import engine_kernel as ek
+
+    @registry.row_algorithm({"ttc-row": TtcParams})
+    def ttc_row(R, vF, aF, vL, aL, ttc_min):
+        closing = vF - vL
+        return closing > 0.0 and ttc_min * closing >= R
+
+    algo = registry.register_row("ttc-row", ttc_row)
+    try:
+        assert algo.params_cls is TtcParams and algo.row is ttc_row
+        assert ttc_row.arg_names == ("ttc_min",)
+        rng = np.random.default_rng(2)
+        X = [rng.uniform(0, 60, 500), rng.uniform(0, 30, 500), rng.uniform(-3, 3, 500),
+             rng.uniform(0, 30, 500), rng.uniform(-3, 3, 500)]
+        X[0][::50] = np.nan
+        got = algo(*X)
+        with np.errstate(invalid="ignore"):
+            want = np.isfinite(X[0]) & (X[1] - X[3] > 0) & (X[0] <= 3.0 * (X[1] - X[3]))
+        np.testing.assert_array_equal(got, want)
+        np.testing.assert_array_equal(algo(*X, backend="numpy"), want)  # no reference: the loop
+        g = registry.evaluator(FcwParams(algorithm="ttc-row")).bound
+        assert g.row is ttc_row.row and g.scalars == (3.0,)
+        alerts = ek.fcw_step_for(g.row).py_func.__globals__["_ALERTS"]
+        np.testing.assert_array_equal(alerts(*X, g.scalars), want)
+    finally:
+        registry.unregister("ttc-row")
+    with pytest.raises(TypeError, match="RowAlgorithm"):
+        registry.register_row("x-bad", ttc_rule)
+    assert "x-bad" not in registry.names()
