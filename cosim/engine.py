@@ -268,7 +268,8 @@ class Engine:
             dilemma_decel=dp.dilemma_decel, yield_timegap=dp.yield_timegap,
             yield_accel=dp.yield_accel, limit_decel_factor=dp.limit_decel_factor,
             lane_end_margin=dp.lane_end_margin, stop_speed=dp.stop_speed,
-            brake_buildup=dp.dilemma_buildup, v0_base=self.pop.v0,
+            brake_buildup=dp.dilemma_buildup, lane_end_speed=dp.lane_end_speed,
+            v0_base=self.pop.v0,
             driver_rows=(drv.beta, drv.tau, drv.alpha, drv.s0),
             v0_out=drv.v0)
 

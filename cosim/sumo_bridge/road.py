@@ -24,7 +24,8 @@ What is covered (:func:`cosim.sumo_bridge._road.road_step`):
   ``limit_decel_factor`` x beta;
 - **lane ends**: where the vehicle's lane has no connection to its next route edge it must change
   lanes; the lane end is an obstacle once within the reaction distance plus the comfortable
-  stopping distance, until SUMO's lane change has moved the vehicle. The end of a route at a
+  stopping distance, until SUMO's lane change has moved the vehicle, and (``lane_end_speed``)
+  v0 is capped on the way at the speed from which it can still stop there. The end of a route at a
   network boundary (a dead end) is not an obstacle: the vehicle leaves the network there.
 
 Not covered: pedestrians and crossings, a driver's turn signals, SUMO's internal junctions
@@ -248,7 +249,7 @@ class RoadPerception:
     def __init__(self, bridge, table: RoadTable, *, ref_limit: float, reaction_time: float,
                  dilemma_decel: float, yield_timegap: float, yield_accel: float,
                  limit_decel_factor: float, lane_end_margin: float, stop_speed: float,
-                 brake_buildup: float,
+                 brake_buildup: float, lane_end_speed: bool = True,
                  v0_base: np.ndarray, driver_rows: tuple, v0_out: np.ndarray):
         n = bridge.n
         self.bridge = bridge
@@ -275,6 +276,7 @@ class RoadPerception:
         self.par[_r.Q_LOOKAHEAD] = bridge.lookahead
         self.par[_r.Q_STOP_V] = stop_speed
         self.par[_r.Q_BUILD] = brake_buildup
+        self.par[_r.Q_END_SPEED] = 1.0 if lane_end_speed else 0.0
         self.v0_base = np.array(v0_base, float)
         # the driver model's per-driver rows (views): beta, tau, alpha, s0
         self.beta, self.tau, self.alpha, self.s0 = driver_rows
