@@ -83,13 +83,8 @@ def toml_value(v) -> str:
     return tomli_w.dumps({"v": v}).split("=", 1)[1].strip()
 
 
-UNDOCUMENTED_OK = {
-    # fields that have no docstring yet, in files this script's owner does not edit; any other
-    # field without one fails tests/test_docs.py
-    ("PopulationParams", "source"),
-    ("ClassParams", "alpha"), ("ClassParams", "beta"), ("ClassParams", "v0_factor"),
-    ("ClassParams", "s0"),
-}
+UNDOCUMENTED_OK: set[tuple[str, str]] = set()
+"""fields allowed to have no docstring (none: every field without one fails tests/test_docs.py)"""
 
 
 def undocumented() -> list[tuple[str, str]]:

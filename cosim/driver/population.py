@@ -33,9 +33,16 @@ class ClassParams:
     """Per-class parameters: uniform ranges of alpha and beta (m/s^2), v0 factor, s0 (m)."""
 
     alpha: tuple[float, float] = (1.43, 2.59)
+    """m/s^2, (low, high) of the uniform comfortable acceleration (IDM alpha) of the class
+    (MODEL.md section 3, the paper's NGSIM I-80 table)"""
     beta: tuple[float, float] = (1.43, 2.59)
+    """m/s^2, (low, high) of the uniform comfortable deceleration (IDM beta) of the class
+    (MODEL.md section 3, the paper's NGSIM I-80 table)"""
     v0_factor: float = 1.0
+    """desired speed / speed limit of the class (ours: aggressive 1.10, normal 1.00,
+    conservative 0.90; in dil on networks with the road perception, times each lane's limit)"""
     s0: float = 2.0
+    """m, IDM minimum gap (Treiber & Kesting 2013, table 11.2: s0 = 2 m)"""
 
     def __post_init__(self) -> None:
         check_interval("alpha", self.alpha, lo=0.01)
@@ -70,6 +77,8 @@ class PopulationParams:
         default_factory=lambda: ClassParams((1.30, 2.41), (1.27, 2.41), 0.90, 2.0)
     )
     source: str = "MODEL.md section 3 (paper's NGSIM I-80 table)"
+    """a label of where the numbers come from (kept in scenario.toml; a population written by
+    cosim ngsim analyze names the NGSIM file it was fitted to)"""
 
     def __post_init__(self) -> None:
         check_range("tau_shape", self.tau_shape, 0.0, 1000.0, lo_open=True)
