@@ -9,8 +9,9 @@ which names and params classes it is registered. :func:`row_loop` is the one ker
 all hosts: a row with a non-finite input gets the fill value (False, 0 or NaN), every other
 row ``row(R[i], max(vF[i], 0), aF[i], max(vL[i], 0), aL[i], *scalars)``. It is written once
 and *specialised* per row function (:func:`specialise`): numba compiles the row into the loop
-(a direct, inlinable call; measured: passing the row as a numba first-class function costs
-~60 % more per row and ~0.4 ms per call at the Python boundary, issue 16). The same row is
+(a direct, inlinable call; measured on CAMP: passing the row as a numba first-class function
+instead costs 20-60 % more per row, and 0.1-0.4 ms per call at the Python boundary, where the
+dispatcher becomes a function pointer; issue 16). The same row is
 compiled into the engine's fused FCW step the same way
 (:func:`cosim.engine_kernel.fcw_step_for`).
 

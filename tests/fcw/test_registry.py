@@ -168,3 +168,19 @@ def test_user_row_algorithm_runs_compiled_and_fused():
     with pytest.raises(TypeError, match="RowAlgorithm"):
         registry.register_row("x-bad", ttc_rule)
     assert "x-bad" not in registry.names()
+
+
+def test_builtins_are_the_rows_of_builtins_py_with_their_tables():
+    """Every built-in name comes from a row of cosim/fcw/builtins.py (no other list), and each
+    has its [fcw.<name>] table of its params class in FcwParams (what adding one touches)."""
+    from cosim.fcw import builtins
+
+    from_rows = {name: cls for row in builtins.ALGORITHMS for name, cls in row.names.items()}
+    assert set(from_rows) == BUILTINS
+    fcw = FcwParams()
+    for name, cls in from_rows.items():
+        algo = registry.get(name)
+        assert algo.row is not None and algo.params_cls is cls, name
+        if name != "none":  # the no-warning baseline has no parameters, hence no table
+            assert isinstance(fcw.table_for(name), cls), name
+            assert registry.params_for(fcw, name) is fcw.table_for(name)
