@@ -152,6 +152,7 @@ def load_study(records: Sequence[RunRecord]) -> StudyData:
                 rows.append((r.config, r.seed, str(cls), m, float(row[m])))
         if len(d.warnings) and "cf_outcome" in d.warnings:
             rows += [(r.config, r.seed, *x) for x in counterfactual_rows(d.warnings)]
+            rows += [(r.config, r.seed, "total", "cf_cost_ratio", counterfactual_cost(d.summary))]
         if len(d.warnings):
             w = d.warnings.copy()
             w["config"] = r.config
@@ -196,10 +197,12 @@ def aggregate(per_run: pd.DataFrame, level: float = 0.95) -> pd.DataFrame:
 # ---------------------------------------------------------------------- counterfactuals
 CF_CLASSES = ("prevented", "unavoidable", "unneeded", "induced", "censored")
 CF_METRICS = (*(f"cf_{c}" for c in CF_CLASSES), "cf_follower_caused",
-              *(f"cf_{c}_rate" for c in ("prevented", "unavoidable", "unneeded", "induced")))
+              *(f"cf_{c}_rate" for c in ("prevented", "unavoidable", "unneeded", "induced")),
+              "cf_cost_ratio")
 """per run, class and total: counts of each counterfactual outcome (cosim.fcw.counterfactual),
 the followers' crashes the warnings caused, and each outcome's share of the decided (not
-censored) warnings (NaN without any)"""
+censored) warnings (NaN without any); total only: the run's wall time over its time outside the
+branches (:func:`counterfactual_cost`)"""
 
 
 def counterfactual_rows(warnings: pd.DataFrame) -> list[tuple[str, str, float]]:
@@ -218,6 +221,17 @@ def counterfactual_rows(warnings: pd.DataFrame) -> list[tuple[str, str, float]]:
         for k in ("prevented", "unavoidable", "unneeded", "induced"):
             out.append((c, f"cf_{k}_rate", counts[k] / decided if decided else math.nan))
     return out
+
+
+def counterfactual_cost(summary: dict[str, Any]) -> float:
+    """A run's wall time over its wall time outside the counterfactual branches (snapshots,
+    branches, restores): how many times as long as the run without counterfactuals took (on
+    the same machine, at the same moment); NaN when unknown."""
+    wall = summary.get("wall_time_s")
+    cf = (summary.get("counterfactual") or {}).get("wall_s")
+    if not wall or cf is None or wall - cf <= 0:
+        return math.nan
+    return float(wall) / (float(wall) - float(cf))
 
 
 def counterfactual_markdown(agg: pd.DataFrame, algorithms: Sequence[str]) -> str:
@@ -245,6 +259,11 @@ def counterfactual_markdown(agg: pd.DataFrame, algorithms: Sequence[str]) -> str
                 cells.append("-" if r.empty else _pm(*r[["mean", "ci_low", "ci_high"]].iloc[0],
                                                      digits=2))
             lines.append(f"| {cls} | " + " | ".join(cells) + " |")
+        cost = sub[(sub["class"] == "total") & (sub["metric"] == "cf_cost_ratio")]
+        if len(cost) and np.isfinite(cost["mean"].iloc[0]):
+            lines += ["", "Cost: a run with counterfactuals took "
+                      f"{_pm(*cost[['mean', 'ci_low', 'ci_high']].iloc[0])} times as long as "
+                      "without (its wall time over the time outside the branches)."]
         lines.append("")
     return "\n".join(lines)
 

@@ -52,6 +52,14 @@ def test_paired_without_baseline_or_counterfactuals():
     assert np.isnan(r["cf_net_prevented_mean"])
 
 
+def test_counterfactual_cost_ratio():
+    from cosim.experiments.study import counterfactual_cost
+
+    assert counterfactual_cost({"wall_time_s": 30.0, "counterfactual": {"wall_s": 20.0}}) == 3.0
+    assert math.isnan(counterfactual_cost({"wall_time_s": 30.0}))
+    assert math.isnan(counterfactual_cost({"wall_time_s": 1.0, "counterfactual": {"wall_s": 1.0}}))
+
+
 def test_counterfactual_rows_count_and_rate_by_class():
     w = pd.DataFrame({"cls": ["aggressive", "aggressive", "normal", "normal"],
                       "cf_outcome": ["prevented", "censored", "unneeded", "prevented"],
@@ -78,7 +86,9 @@ def test_a_short_study_with_counterfactuals(tmp_path):
     total = sum(agg.loc[("camp", "total", f"cf_{k}"), "mean"] for k in CF_CLASSES)
     assert total == pytest.approx(n_warn)  # every warning has an outcome
     assert ("none", "total", "cf_prevented") not in agg.index  # no warnings, no branches
-    assert "FCW: camp" in (t / "counterfactual.md").read_text()
+    cf_md = (t / "counterfactual.md").read_text()
+    assert "FCW: camp" in cf_md and "times as long as without" in cf_md
+    assert agg.loc[("camp", "total", "cf_cost_ratio"), "mean"] > 1.0
     paired = pd.read_csv(t / "paired.csv")
     assert set(paired["algorithm"]) == {"camp"} and (paired["n"] == 2).all()
     html = res.report.read_text()
