@@ -6,7 +6,7 @@ from dataclasses import dataclass, field
 import numpy as np
 import pytest
 
-from cosim.snapshot import Snapshottable, SnapshotError, capture, restore
+from cosim.snapshot import SnapshotError, Snapshottable, capture, restore
 
 
 @dataclass
