@@ -1,12 +1,17 @@
 """The co-simulation loop: SUMO (through the bridge), the SimPy clock, and cosim's models.
 
-One step (dt = the scenario's step length):
-    env.run(until=t)      SimPy: timed events (radio broadcasts, distraction, alert reactions)
-    bridge.pull()         all vehicle states into the fleet arrays
-    driver -> dynamics    (dil mode) pedal -> acceleration -> commanded speed
-    bridge.push()         commanded speeds (dil)
-    bridge.step()         SUMO moves the vehicles; collisions read back
-    aftermath, metrics    crashes recorded, wrecks held / removed / re-inserted, statistics
+One step (dt = the scenario's step length; :meth:`Engine._loop`, in this order):
+    bridge.step()         SUMO moves every vehicle at the speed sent last step; contacts read
+    aftermath             crash rows with their context; wrecks whose time is up removed,
+                          waiting drivers re-inserted
+    SimPy events          due by now: BSM batches, glances starting and ending, alert reactions
+    read + dil_step       (dil) lanes, leaders, gaps and lane changes; the road perception
+                          beyond the ring; driver -> dynamics -> the speeds to send (one fused
+                          kernel, cosim.engine_kernel); cfm: a pull when a statistic is due
+    bridge.send()         (dil) setSpeed for the speeds that changed
+    slide                 sliding wrecks: their speed for the next step (over the drivers')
+    observe               radio truth -> FCW (estimates, algorithm, episodes, driver alerts),
+                          warning log, headway / TTC / jerk statistics
 """
 
 from __future__ import annotations
@@ -602,7 +607,7 @@ class Engine:
         if self._fcw_fused is not None and self.fused:
             return self._fcw_step_fused(k, v, a, on, thw, ttc_true)
         hosts = np.flatnonzero(on & (st.leader >= 0))
-        if not self.fcw_on:  # radio only: score the tracks once a second
+        if not self.fcw_on:  # radio only: tracks scored every 10 FCW periods
             if k % (10 * self._fcw_every) == 0 and hosts.size:
                 tg = st.leader[hosts]
                 self.radio.record_tracking_error(self.t, hosts, tg, st.x[tg], st.y[tg], v[tg])
@@ -630,7 +635,7 @@ class Engine:
             if self._cf_suppress is not None:  # a counterfactual branch: not this host
                 told = told & ~self._cf_suppress
             self.driver.alert(told, self.t)
-        if k % (10 * self._fcw_every) == 0:  # tracking error sampled once a second
+        if k % (10 * self._fcw_every) == 0:  # tracking error: every 10 FCW periods
             self.radio.record_tracking_error(self.t, hosts, targets, st.x[targets],
                                              st.y[targets], v[targets], est=est)
         rows = np.flatnonzero(new)
@@ -684,7 +689,7 @@ class Engine:
             accepted = self._cf_release(held, accepted)
         if accepted.size:
             self.driver.alerted(accepted, t)
-        if k % (10 * self._fcw_every) == 0:  # tracking error sampled once a second
+        if k % (10 * self._fcw_every) == 0:  # tracking error: every 10 FCW periods
             from cosim.network.radio import TrackEstimate
 
             radio.record_tracking_error(t, hosts, targets, st.x[targets], st.y[targets],
