@@ -152,10 +152,11 @@ def attribute_collisions(events: pd.DataFrame, params: AttributionParams | None 
     p = AttributionParams() if params is None else params
     out = events.copy()
     n = len(events)
+    road = all(c in events.columns for c in ROAD_COLUMNS)
     if n == 0:
         for c in ("at_fault", "at_fault_class", "cause"):
             out[c] = pd.Series(dtype=object)
-        for cause in CAUSES:
+        for cause in (*CAUSES, *ROAD_CAUSES) if road else CAUSES:
             out["f_" + cause.replace("-", "_")] = pd.Series(dtype=bool)
         out["at_fault_class"] = out["at_fault_class"].astype("string")
         out["cause"] = out["cause"].astype("string")
@@ -181,7 +182,6 @@ def attribute_collisions(events: pd.DataFrame, params: AttributionParams | None 
             "aggressive-driving": ~distracted & (thw < p.short_headway),
         }
     priority = list(p.priority)
-    road = all(c in events.columns for c in ROAD_COLUMNS)
     if road:
         ran_c, ran_v, yld_c, yld_v = (_col(events, c, dtype=bool) for c in ROAD_COLUMNS)
         factors["red-light-running"] = ran_c | ran_v

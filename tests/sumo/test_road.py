@@ -132,24 +132,28 @@ def test_speed_limit_follows_the_lane():
 
 def test_road_crash_columns_are_written_and_documented(tmp_path):
     """On a road network the collision table has the road columns, as docs/outputs.md's
-    collisions_road table names them (3 % distraction, so that crashes happen)."""
+    collisions_road table names them, whether or not a crash happened."""
     import re
 
     import pandas as pd
 
     from cosim.metrics.collisions import ROAD_COLUMNS
 
-    sc = load_scenario(overrides={"network.net": "urban_grid", "mode": "dil", "duration": 300.0,
-                                  "fleet.vehicles": 100, "population.exact_counts": [],
-                                  "output.progress": False, "driver.distracted_fraction": 0.2})
+    sc = load_scenario(overrides={"network.net": "urban_grid", "mode": "dil", "duration": 30.0,
+                                  "fleet.vehicles": 60, "population.exact_counts": [],
+                                  "output.progress": False})
     Engine(sc, out_dir=tmp_path / "run").run()
     c = pd.read_parquet(tmp_path / "run" / "collisions.parquet")
-    assert len(c) > 0
     text = (Path(__file__).parents[2] / "docs" / "outputs.md").read_text()
     m = re.search(r"<!-- columns: collisions_road -->\n(.*?)(?:\n\n|\Z)", text, re.S)
     documented = {re.match(r"\| `([^`]+)`", ln).group(1) for ln in m.group(1).splitlines()
                   if ln.startswith("| `")}
     assert set(ROAD_COLUMNS) <= documented <= set(c.columns)
+    # and the rest is the ring's table (docs/outputs.md, collisions)
+    m = re.search(r"<!-- columns: collisions -->\n(.*?)(?:\n\n|\Z)", text, re.S)
+    ring = {re.match(r"\| `([^`]+)`", ln).group(1) for ln in m.group(1).splitlines()
+            if ln.startswith("| `")}
+    assert set(c.columns) == ring | documented
 
 
 def test_red_light_and_yield_causes_blame_who_ran_it():
