@@ -6,7 +6,7 @@ import math
 import numpy as np
 import pytest
 
-from cosim.sumo_bridge.aftermath import G, Aftermath
+from cosim.sumo_bridge.aftermath import Aftermath, G
 from cosim.sumo_bridge.bridge import Collision, SumoBridge
 
 
