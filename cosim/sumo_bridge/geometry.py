@@ -7,6 +7,7 @@ pose of all vehicles from (lane, lane position) with one ``searchsorted``.
 
 from __future__ import annotations
 
+import functools
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -65,15 +66,28 @@ class LaneTable:
         return x, y, h, self.seg_curvature[j]
 
 
+@functools.lru_cache(maxsize=2)
+def _read_net(path: str, internal: bool, mtime_ns: int):
+    import sumolib  # imported here: importing cosim needs no SUMO
+
+    return sumolib.net.readNet(path, withInternal=internal)
+
+
+def read_net(net_file: str | Path, internal: bool):
+    """The network parsed by sumolib, once per file (and version on disk) and ``internal``:
+    the bridge and the road perception read five tables from it, and a parse of a city grid
+    takes a good part of a second. The result is shared: read it, do not change it."""
+    p = Path(net_file)
+    return _read_net(str(p.resolve()), bool(internal), p.stat().st_mtime_ns)
+
+
 def _wrap(a: np.ndarray) -> np.ndarray:
     return (a + np.pi) % (2 * np.pi) - np.pi
 
 
 def read_lanes(net_file: str | Path) -> LaneTable:
     """Read every lane of ``net_file`` into a :class:`LaneTable`."""
-    import sumolib  # imported here: importing cosim needs no SUMO
-
-    net = sumolib.net.readNet(str(net_file), withInternal=True)
+    net = read_net(net_file, True)
     ids, edges, idx, length, speed, allows, internal = [], [], [], [], [], [], []
     keys, pxs, pys, hs, ks, lens, scale = [], [], [], [], [], [], []
     lanes = [lane for e in net.getEdges(withInternal=True) for lane in e.getLanes()]
@@ -139,9 +153,7 @@ def successor_edges(net_file: str | Path) -> dict[str, list[str]]:
     routes). An edge counts only through a connection a passenger car may use: on OSM networks
     many edges are joined only by bicycle, bus or footway connections (SUMO refuses such a
     route: "No connection between edge ... and edge ...")."""
-    import sumolib
-
-    net = sumolib.net.readNet(str(net_file))
+    net = read_net(net_file, False)
     out: dict[str, list[str]] = {}
     for e in net.getEdges():
         if not e.allows("passenger"):
@@ -157,9 +169,7 @@ def successor_edges(net_file: str | Path) -> dict[str, list[str]]:
 def lane_successor_edges(net_file: str | Path) -> dict[str, list[str]]:
     """Lane id -> ids of the normal edges a passenger car on that lane can drive to (the
     first hop of a route drawn for a vehicle inserted on, or stuck at the end of, that lane)."""
-    import sumolib
-
-    net = sumolib.net.readNet(str(net_file))
+    net = read_net(net_file, False)
     out: dict[str, list[str]] = {}
     for e in net.getEdges():
         for ln in e.getLanes():
@@ -178,9 +188,7 @@ def lane_neighbourhood(net_file: str | Path, lane_index: dict[str, int]) -> tupl
     after them; a step covers at most 7 m at 70 m/s, and a junction lane is rarely that short
     twice; SUMO moves a vehicle and then changes its lane, so a lane change may come on
     arrival)."""
-    import sumolib
-
-    net = sumolib.net.readNet(str(net_file), withInternal=True)
+    net = read_net(net_file, True)
     n = len(lane_index)
     succ: list[set[int]] = [set() for _ in range(n)]
     sib: list[set[int]] = [set() for _ in range(n)]

@@ -129,12 +129,10 @@ def read_road(net_file: str | Path, lane_index: dict[str, int], edge_code: dict[
     (L,) the edge code of each lane; ``drive`` the normal lanes passenger cars use;
     ``lane_speed``, ``lane_length`` (L,) the limits and lengths.
     """
-    import sumolib
-
-    from cosim.sumo_bridge.geometry import passenger_connection
+    from cosim.sumo_bridge.geometry import passenger_connection, read_net
 
     net_file = Path(net_file)
-    net = sumolib.net.readNet(str(net_file), withInternal=True)
+    net = read_net(net_file, True)
     resp = _responses(net_file)
     n_lanes = len(lane_index)
     tls_ids = tuple(sorted(t.getID() for t in net.getTrafficLights()))
