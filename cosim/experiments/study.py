@@ -234,6 +234,21 @@ def counterfactual_cost(summary: dict[str, Any]) -> float:
     return float(wall) / (float(wall) - float(cf))
 
 
+
+def _class_table(algorithm: str, sub: pd.DataFrame, show) -> list[str]:
+    """Markdown lines: a heading for ``algorithm`` and one row per class (and total) of the
+    aggregated metrics ``show`` ((metric, header) pairs) as mean +- confidence interval."""
+    lines = [f"### FCW: {algorithm}", "", "| class | " + " | ".join(h for _, h in show) + " |",
+             "|---|" + "---|" * len(show)]
+    for cls in (*CLASSES, "total"):
+        cells = []
+        for m, _ in show:
+            r = sub[(sub["class"] == cls) & (sub["metric"] == m)]
+            cells.append("-" if r.empty else _pm(*r[["mean", "ci_low", "ci_high"]].iloc[0],
+                                                 digits=2))
+        lines.append(f"| {cls} | " + " | ".join(cells) + " |")
+    return lines
+
 def counterfactual_markdown(agg: pd.DataFrame, algorithms: Sequence[str]) -> str:
     """Counts of each counterfactual outcome per class (mean ± 95 % CI over seeds), beside
     the near-crash proxy's positive ratio; empty when no run has counterfactuals."""
@@ -250,15 +265,7 @@ def counterfactual_markdown(agg: pd.DataFrame, algorithms: Sequence[str]) -> str
         sub = agg[agg["algorithm"] == a]
         if sub.empty or not sub["metric"].isin(CF_METRICS).any():
             continue
-        lines += [f"### FCW: {a}", "", "| class | " + " | ".join(h for _, h in show) + " |",
-                  "|---|" + "---|" * len(show)]
-        for cls in (*CLASSES, "total"):
-            cells = []
-            for m, _ in show:
-                r = sub[(sub["class"] == cls) & (sub["metric"] == m)]
-                cells.append("-" if r.empty else _pm(*r[["mean", "ci_low", "ci_high"]].iloc[0],
-                                                     digits=2))
-            lines.append(f"| {cls} | " + " | ".join(cells) + " |")
+        lines += _class_table(a, sub, show)
         cost = sub[(sub["class"] == "total") & (sub["metric"] == "cf_cost_ratio")]
         if len(cost) and np.isfinite(cost["mean"].iloc[0]):
             lines += ["", "Cost: a run with counterfactuals took "
@@ -357,15 +364,7 @@ def study_markdown(agg: pd.DataFrame, algorithms: Sequence[str], n_seeds: int) -
         sub = agg[agg["algorithm"] == a]
         if sub.empty:
             continue
-        lines += [f"### FCW: {a}", "", "| class | " + " | ".join(h for _, h in show) + " |",
-                  "|---|" + "---|" * len(show)]
-        for cls in (*CLASSES, "total"):
-            cells = []
-            for m, _ in show:
-                r = sub[(sub["class"] == cls) & (sub["metric"] == m)]
-                cells.append("-" if r.empty else _pm(*r[["mean", "ci_low", "ci_high"]].iloc[0],
-                                                     digits=2))
-            lines.append(f"| {cls} | " + " | ".join(cells) + " |")
+        lines += _class_table(a, sub, show)
         lines.append("")
     return "\n".join(lines)
 
