@@ -241,20 +241,11 @@ def candidate_lanes(active, pending, lane, near0, near, mark):
     """Sorted indices of the lanes where the fleet can be now: the neighbourhood
     (:func:`cosim.sumo_bridge.geometry.lane_neighbourhood`) of every lane a vehicle was on at
     the last read or is being inserted on. ``mark`` (L,) bool scratch, left all False."""
-    k = 0
     for r in range(active.size):
         if (active[r] or pending[r]) and lane[r] >= 0:
             ln = lane[r]
             for q in range(near0[ln], near0[ln + 1]):
-                c = near[q]
-                if not mark[c]:
-                    mark[c] = True
-                    k += 1
-    out = np.empty(k, np.int64)
-    k = 0
-    for c in range(mark.size):
-        if mark[c]:
-            out[k] = c
-            k += 1
-            mark[c] = False
+                mark[near[q]] = True
+    out = np.flatnonzero(mark)
+    mark[out] = False
     return out

@@ -26,11 +26,11 @@ C_G, C_g, C_y, C_r, C_u, C_o, C_O = ord("G"), ord("g"), ord("y"), ord("r"), ord(
 C_M, C_m, C_EQ, C_s, C_Z = ord("M"), ord("m"), ord("="), ord("s"), ord("Z")
 
 # int64 rows of the per-row state matrix
-RI_IDX, RI_DEC, RI_GO, RI_COMMIT, RI_STOPPED, RI_LAST, RI_FLAGS, RI_FIRST, RI_END = range(9)
-N_RI = 9
+RI_IDX, RI_DEC, RI_GO, RI_COMMIT, RI_STOPPED, RI_LAST, RI_FLAGS, RI_END = range(8)
+N_RI = 8
 # float64 rows of the per-row state matrix
-RF_RED_T, RF_YIELD_T, RF_FIRST_D = 0, 1, 2
-N_RF = 3
+RF_RED_T, RF_YIELD_T = 0, 1
+N_RF = 2
 FLAG_RED, FLAG_BLOCKED = 1, 2
 # float parameters
 (Q_REF, Q_TR, Q_DILEMMA, Q_GAP, Q_ACC, Q_LIMIT, Q_MARGIN, Q_LOOKAHEAD, Q_STOP_V, Q_BUILD,
@@ -154,7 +154,6 @@ def road_step(t, active, wrecked, lane, pos, speed, accel, gap, leader_speed, le
             arr[s, k] = inf
     # pass 1: route index, the first link of each row, arrivals per link, junction occupancy
     for i in range(n):
-        ri[RI_FIRST, i] = -1
         if not active[i] or wrecked[i] or lane[i] < 0:
             continue
         L = lane[i]
@@ -178,8 +177,6 @@ def road_step(t, active, wrecked, lane, pos, speed, accel, gap, leader_speed, le
         if k < 0:
             continue
         d = lane_length[L] - pos[i]
-        ri[RI_FIRST, i] = k
-        rf[RF_FIRST_D, i] = d
         v = speed[i]
         # the vehicle's arrivals at the links ahead on its route (a short lane before a junction
         # must not hide a foe that is still on the lane before it)
@@ -284,7 +281,7 @@ def road_step(t, active, wrecked, lane, pos, speed, accel, gap, leader_speed, le
                     break
             c = _char(k, link_sig_pos, link_state, sig)
             stop = False
-            zipper = c == C_Z
+            blocked = False  # a yield link with a foe due (the true state at this step)
             app = lane_edge[cur]  # the approach: a decision holds across its lanes
             if _is_red(c) or c == C_y:
                 if c == C_y and ri[RI_DEC, i] != app:
@@ -298,31 +295,27 @@ def road_step(t, active, wrecked, lane, pos, speed, accel, gap, leader_speed, le
             else:
                 if ri[RI_DEC, i] == app:
                     ri[RI_DEC, i] = -1
-                if c == C_G or c == C_O or c == C_M:  # noqa: SIM109 (numba: scalar compares)
-                    stop = False
-                else:
+                if not (c == C_G or c == C_O or c == C_M):  # noqa: SIM109 (numba: scalar compares)
+                    a_e = _t_cover(d_end, v, acc)
+                    l_e = _t_cover(d_end + link_via_len[k] + ln, v, acc)
+                    blocked = _blocked(k, a_e, l_e, c == C_Z, foe0, foes, occ, arr, tgap)
                     must_halt = (c == C_s or c == C_EQ) and ri[RI_STOPPED, i] != k  # noqa: SIM109
                     if must_halt:
                         stop = True
                         if v <= v_stop and d_end <= STOPPED_AT_LINE:
                             ri[RI_STOPPED, i] = k
                     elif ri[RI_COMMIT, i] != k:
-                        a_e = _t_cover(d_end, v, acc)
-                        l_e = _t_cover(d_end + link_via_len[k] + ln, v, acc)
-                        if _blocked(k, a_e, l_e, zipper, foe0, foes, occ, arr, tgap):
+                        if blocked:
                             stop = True
                         elif d_end < dilemma_distance(v, accel[i], t_r, t_b, a_c):
                             ri[RI_COMMIT, i] = k  # it can no longer stop comfortably: it goes
             if own and first_k < 0:
+                # what the vehicle enters next, whatever the driver perceives or decided
                 first_k = k
                 if _is_red(c):
                     first_flags |= FLAG_RED
-                if not (c == C_G or c == C_O or c == C_M or _is_red(c) or c == C_y):  # noqa: SIM109 (numba: scalar compares)
-                    # the true state at this step, whatever the driver perceives or decided
-                    a_e = _t_cover(d_end, v, acc)
-                    l_e = _t_cover(d_end + link_via_len[k] + ln, v, acc)
-                    if _blocked(k, a_e, l_e, zipper, foe0, foes, occ, arr, tgap):
-                        first_flags |= FLAG_BLOCKED
+                if blocked:
+                    first_flags |= FLAG_BLOCKED
             if stop:
                 obs = min(obs, d_end)
                 break

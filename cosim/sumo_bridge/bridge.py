@@ -446,6 +446,24 @@ class SumoBridge:
         raw = getattr(getattr(self.api, "_libsumo", None), f"vehicle_{name}", None)
         return raw if raw is not None else getattr(self.v, name)
 
+    def _scan(self, which) -> tuple[list[str], list[int], list[int], list[str]]:
+        """Lanes ``which`` read from SUMO: the vehicle ids lane by lane (back to front), the
+        occupied lanes, how many each holds and their front vehicles."""
+        get_ids = self._get_lane_ids
+        lane_ids = self._lane_ids
+        all_ids: list[str] = []
+        nonempty: list[int] = []
+        counts: list[int] = []
+        fronts: list[str] = []
+        for li in which:
+            ids = get_ids(lane_ids[li])
+            if ids:
+                all_ids.extend(ids)
+                nonempty.append(li)
+                counts.append(len(ids))
+                fronts.append(ids[-1])
+        return all_ids, nonempty, counts, fronts
+
     def read(self):
         """One pull's readings from SUMO: ``(rows, lanes, counts, pos, speed, front_leader,
         front_gap, dt)``, in the argument order of :func:`_kernels.pull_update`.
@@ -456,37 +474,21 @@ class SumoBridge:
         leader and gap; ``dt`` the time since the last read (s).
         """
         get_ids = self._get_lane_ids
-        all_ids: list[str] = []
-        nonempty: list[int] = []
-        counts: list[int] = []
-        fronts: list[str] = []
         lane_ids = self._lane_ids
+        scan = self._scan
         if self.sparse_read:
             if self._near is None:
                 self._near = lane_neighbourhood(self.net_file, self.lane_index)
             st = self.state
             which = _k.candidate_lanes(st.active, st.pending, st.lane, *self._near,
                                        self._mark).tolist()
+            all_ids, nonempty, counts, fronts = scan(which)
+            if len(all_ids) < self._id_count():
+                # a vehicle outside the neighbourhood (never seen in the tests): every lane
+                self.sparse_misses += 1
+                all_ids, nonempty, counts, fronts = scan(range(len(lane_ids)))
         else:
-            which = range(len(lane_ids))
-        for li in which:
-            ids = get_ids(lane_ids[li])
-            if ids:
-                all_ids.extend(ids)
-                nonempty.append(li)
-                counts.append(len(ids))
-                fronts.append(ids[-1])
-        if self.sparse_read and len(all_ids) < self._id_count():
-            # a vehicle outside the neighbourhood (never seen in the tests): read every lane
-            self.sparse_misses += 1
-            all_ids, nonempty, counts, fronts = [], [], [], []
-            for li, lid in enumerate(lane_ids):
-                ids = get_ids(lid)
-                if ids:
-                    all_ids.extend(ids)
-                    nonempty.append(li)
-                    counts.append(len(ids))
-                    fronts.append(ids[-1])
+            all_ids, nonempty, counts, fronts = scan(range(len(lane_ids)))
         if self.sparse_read and self.verify_sparse:
             every = [v for lid in lane_ids for v in get_ids(lid)]
             if sorted(every) != sorted(all_ids):
