@@ -16,12 +16,9 @@ One step (dt = the scenario's step length; :meth:`Engine._loop`, in this order):
 
 from __future__ import annotations
 
-import json
 import math
-import os
 import tempfile
 import time
-from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
@@ -29,7 +26,7 @@ import numpy as np
 import pandas as pd
 import simpy
 
-from cosim import __version__
+from cosim import outputs
 from cosim import stop as _stop
 from cosim.driver._kernels import stamp_where
 from cosim.driver.population import CLASSES, Population, sample_population
@@ -45,9 +42,10 @@ from cosim.fcw import host_alerts, rear_range
 from cosim.kernel_state import bind
 from cosim.metrics import headway_and_ttc
 from cosim.metrics.collisions import ROAD_COLUMNS
+from cosim.outputs import Results, checkpoint_path, read_checkpoint
 from cosim.rundir import RunDir
 from cosim.scenario import Scenario, dump_scenario, validate_network
-from cosim.sumo_bridge import Aftermath, DriverType, SumoBridge, sumo_version
+from cosim.sumo_bridge import Aftermath, DriverType, SumoBridge
 from cosim.sumo_bridge.aftermath import G
 
 SEED_STREAMS = ("population", "routes", "aftermath", "driver", "radio", "fcw", "misc",
@@ -67,24 +65,6 @@ def network_speed_limit(bridge: SumoBridge) -> float:
     return float(lanes.speed[m].max())
 
 
-@dataclass
-class Results:
-    """What a run produced (also written to the output directory)."""
-
-    scenario: Scenario
-    collisions: pd.DataFrame
-    vehicles: pd.DataFrame
-    summary: dict[str, Any]
-    metadata: dict[str, Any]
-    warnings: pd.DataFrame = field(default_factory=pd.DataFrame)
-    traces: pd.DataFrame = field(default_factory=pd.DataFrame)
-    out_dir: Path | None = None
-
-    @property
-    def complete(self) -> bool:
-        return bool(self.metadata.get("complete"))
-
-
 COLLISION_COLUMNS = [
     "collider_distracted", "collider_distracted_now", "collider_emergency", "victim_accel", "victim_emergency",
     "victim_wrecked", "victim_lane_change_age", "collider_thw", "collider_gap",
@@ -94,12 +74,6 @@ COLLISION_COLUMNS = [
     "victim_delta_v", "collider_slide", "victim_slide",
 ]
 """collisions.parquet before attribution (which adds at_fault, at_fault_class, cause, f_*)"""
-
-
-def _write_atomic(path: Path, write) -> None:
-    tmp = path.with_name(path.name + ".part")
-    write(tmp)
-    tmp.replace(path)
 
 
 class Engine:
@@ -382,7 +356,9 @@ class Engine:
             self._init_checkpoints(rd.final)
             self._work = rd.work
             (self._work / "scenario.toml").write_text(dump_scenario(sc))
-            self._write_metadata(wall=0.0, complete=False, status="running")
+            outputs.write_metadata(self._work, outputs.metadata(
+                sc, 0.0, self.steps_done, complete=False, status="running",
+                resumed_from=self._resumed_from()))
         bar = None
         if self.progress:
             from tqdm import tqdm
@@ -758,8 +734,10 @@ class Engine:
 
     # ------------------------------------------------------------------ outputs
     def _results(self, wall: float, error: BaseException | None) -> Results:
+        """The run's :class:`Results` so far (:mod:`cosim.outputs`), written into the private
+        directory when there is one."""
         sc = self.sc
-        from cosim.metrics import attribute_collisions, summary_tables
+        from cosim.metrics import attribute_collisions
 
         self._finish_crash_rows()
         cols = COLLISION_COLUMNS + (list(ROAD_COLUMNS) if self.road is not None
@@ -770,102 +748,23 @@ class Engine:
         warnings = self.warnings.frame()
         if self._cf is not None:  # the counterfactual outcomes' columns (issue 18)
             warnings = self._cf.columns(warnings, collisions)
-        vehicles = self.pop.frame()
-        vehicles.insert(1, "sumo_id", [f"d{i}" for i in range(self.pop.n)])
-        vehicles["distance"] = self.bridge.state.odometer
-        hits = np.concatenate([collisions["collider"].to_numpy(np.int64),
-                               collisions["victim"].to_numpy(np.int64)]) if len(collisions) else []
-        vehicles["crashes"] = np.bincount(np.asarray(hits, np.int64), minlength=self.pop.n)
-        counts = np.bincount(self.pop.cls, minlength=3)
-        table, text = summary_tables(collisions, warnings, counts,
-                                     title=f"{sc.name}: mode {sc.mode}, fcw {sc.fcw.algorithm}")
-        sim_time = self.steps_done * sc.step_length
-        summary = {
-            "mode": sc.mode,
-            "vehicles": int(self.pop.n),
-            "simulated_time_s": round(sim_time, 6),
-            "wall_time_s": round(wall, 3),
-            "real_time_factor": round(sim_time / wall, 1) if wall > 0 else None,
-            "collisions": int(len(collisions)),
-            "collisions_by_class": {c: int((collisions["at_fault_class"] == c).sum())
-                                    for c in CLASSES},
-            "collisions_by_cause": {str(k): int(v) for k, v in
-                                    collisions["cause"].value_counts().items()},
-            "warnings": int(len(warnings)),
-            "warnings_positive": int(warnings["positive"].sum()) if len(warnings) else 0,
-            "class_counts": {c: int(k) for c, k in zip(CLASSES, counts)},
-            "class_shares": {c: round(float(k) / self.pop.n, 4) for c, k in zip(CLASSES, counts)},
-            "active_at_end": int(self.bridge.state.active.sum()),
-            "waiting_for_reinsertion": self.aftermath.waiting,
-            "pending_insertion_at_end": int(self.bridge.state.pending.sum()),
-            "wrecks_at_end": int(self.bridge.state.wrecked.sum()),
-            "removed_after_crash": int(self.aftermath.removed_total),
-            # drivers that re-entered the road; insertions SUMO refused (each tried again)
-            "reinserted": int(self.aftermath.reinserted_total),
-            "insertion_attempts": int(self.aftermath.insertion_attempts),
-            "insertion_retries": int(self.bridge.failed_insertions.sum()),
-            "mean_speed_at_end": float(np.nanmean(self.bridge.state.speed[self.bridge.state.active]))
-            if self.bridge.state.active.any() else math.nan,
-            "distance_total_km": round(float(self.bridge.state.odometer.sum()) / 1000, 3),
-            "table": text,
-            "table_records": json.loads(table.reset_index().to_json(orient="records")),
-            "headway_histogram": self.thw_hist.to_dict(),
-            "ttc_histogram": self.ttc_hist.to_dict(),
-        }
-        if self.radio is not None:
-            summary["radio"] = self.radio.metrics()
-        if self.smooth is not None:
-            summary["kinematics"] = self.smooth.to_dict()
-        if self._cf is not None:
-            summary["counterfactual"] = self._cf.summary(warnings)
-        interrupted = isinstance(error, KeyboardInterrupt | _stop.Interrupted)
-        meta = self._metadata(wall, complete=error is None,
-                              status="complete" if error is None else
-                              "interrupted" if interrupted else f"failed: {error!r}")
-        if interrupted:
-            meta["stop_reason"] = getattr(error, "reason", None) or "KeyboardInterrupt"
+        st = self.bridge.state
+        vehicles = outputs.vehicles_frame(self.pop, st.odometer, collisions)
+        summary = outputs.summary(
+            sc, self.pop, collisions, warnings, wall=wall, steps_done=self.steps_done,
+            state=st, bridge=self.bridge, aftermath=self.aftermath, thw_hist=self.thw_hist,
+            ttc_hist=self.ttc_hist, radio=self.radio, smooth=self.smooth,
+            counterfactuals=self._cf)
+        meta = outputs.final_metadata(sc, wall, self.steps_done, error, self._resumed_from())
         res = Results(sc, collisions, vehicles, summary, meta, warnings=warnings,
                       traces=self.traces(), out_dir=self.out_dir)
         if self._work is not None:
-            self._write(res)
+            outputs.write_results(self._work, res)
         return res
 
-    def _metadata(self, wall: float, complete: bool, status: str) -> dict[str, Any]:
-        return {
-            "cosim_version": __version__,
-            "sumo_version": sumo_version(),
-            "scenario": self.sc.name,
-            "seed": self.sc.seed,
-            "mode": self.sc.mode,
-            "network": str(self.sc.net_file),
-            "wall_time_s": round(wall, 3),
-            "simulated_time_s": round(self.steps_done * self.sc.step_length, 6),
-            "requested_duration_s": self.sc.duration,
-            "complete": complete,
-            "status": status,
-            **({"resumed_from_s": self._resume_from["t"]} if self._resume_from else {}),
-        }
-
-    def _write_metadata(self, wall: float, complete: bool, status: str) -> None:
-        assert self._work is not None
-        meta = self._metadata(wall, complete, status)
-        _write_atomic(self._work / "metadata.json",
-                      lambda p: p.write_text(json.dumps(meta, indent=2) + "\n"))
-
-    def _write(self, res: Results) -> None:
-        out = self._work  # the private directory, moved into place by run()
-        assert out is not None
-        _write_atomic(out / "collisions.parquet", lambda p: res.collisions.to_parquet(p, index=False))
-        _write_atomic(out / "vehicles.parquet", lambda p: res.vehicles.to_parquet(p, index=False))
-        _write_atomic(out / "warnings.parquet", lambda p: res.warnings.to_parquet(p, index=False))
-        if len(res.traces):
-            _write_atomic(out / "traces.parquet", lambda p: res.traces.to_parquet(p, index=False))
-        _write_atomic(out / "summary.json",
-                      lambda p: p.write_text(json.dumps(res.summary, indent=2) + "\n"))
-        # metadata last: "complete": true only once everything else is on disk
-        _write_atomic(out / "metadata.json",
-                      lambda p: p.write_text(json.dumps(res.metadata, indent=2) + "\n"))
-
+    def _resumed_from(self) -> float | None:
+        """s: the time of the checkpoint this run resumed from (None: started afresh)."""
+        return self._resume_from["t"] if self._resume_from else None
 
     # ------------------------------------------------------------------ snapshots (issue 18)
     _snapshot_exclude = ("env", "_rundir", "_work", "out_dir", "overwrite", "progress",
@@ -1004,24 +903,14 @@ class Engine:
     def write_checkpoint(self, path: str | Path) -> None:
         """The whole run now (scenario, snapshot, counterfactual records) to ``path``,
         atomically (written beside it, then renamed over it)."""
-        import pickle
-
         from cosim.snapshot import capture
 
-        data = {"kind": "cosim-checkpoint", "version": 1, "scenario": self.sc,
-                "placement": self.placement, "trace_rows": self.trace_rows.tolist(),
-                "t": self.t, "snapshot": self.snapshot(),
-                "cf": capture(self._cf) if self._cf is not None else None,
-                "wall": time.perf_counter() - self._wall0 + self._wall_before}
-        blob = pickle.dumps(data, protocol=pickle.HIGHEST_PROTOCOL)
-
-        def write(p: Path) -> None:
-            with open(p, "wb") as f:
-                f.write(blob)
-                f.flush()
-                os.fsync(f.fileno())
-
-        _write_atomic(Path(path), write)
+        outputs.write_checkpoint_file(path, {
+            "kind": "cosim-checkpoint", "version": 1, "scenario": self.sc,
+            "placement": self.placement, "trace_rows": self.trace_rows.tolist(),
+            "t": self.t, "snapshot": self.snapshot(),
+            "cf": capture(self._cf) if self._cf is not None else None,
+            "wall": time.perf_counter() - self._wall0 + self._wall_before})
 
     def _restore_checkpoint(self, data: dict[str, Any]) -> None:
         from cosim.snapshot import restore
@@ -1063,32 +952,6 @@ def run(scenario: Scenario, out_dir: str | Path | None = None, progress: bool | 
 
 
 # ---------------------------------------------------------------------- resumed runs (issue 18)
-def checkpoint_path(out_dir: str | Path) -> Path:
-    """Where the checkpoints of the run with outputs in ``out_dir`` go: ``.NAME.checkpoint``
-    beside it (outside the run's private directory, which a killed run's successor removes)."""
-    p = Path(out_dir).expanduser().absolute()
-    return p.parent / f".{p.name}.checkpoint"
-
-
-def read_checkpoint(out_dir: str | Path) -> dict[str, Any] | None:
-    """The checkpoint of ``out_dir``'s run, None when there is none."""
-    import pickle
-
-    from cosim.config import ConfigError
-
-    p = checkpoint_path(out_dir)
-    if not p.is_file():
-        return None
-    try:
-        data = pickle.loads(p.read_bytes())
-    except Exception as err:  # noqa: BLE001 - a damaged file: say which
-        raise ConfigError("--resume", str(out_dir), f"its checkpoint {p} cannot be read "
-                          f"({type(err).__name__}: {err})") from err
-    if not isinstance(data, dict) or data.get("kind") != "cosim-checkpoint":
-        raise ConfigError("--resume", str(out_dir), f"{p} is not a cosim checkpoint")
-    return data
-
-
 def resume_engine(out_dir, scenario: Scenario | None = None, **kw) -> Engine:
     """An :class:`Engine` that continues the killed or interrupted run of ``out_dir`` from its
     checkpoint (``out_dir``: a path or a :class:`cosim.rundir.RunDir`; ``kw`` as for Engine).
