@@ -16,7 +16,6 @@ One step (dt = the scenario's step length; :meth:`Engine._loop`, in this order):
 
 from __future__ import annotations
 
-import math
 import tempfile
 import time
 from pathlib import Path
@@ -29,7 +28,7 @@ import simpy
 from cosim import outputs
 from cosim import stop as _stop
 from cosim.driver._kernels import stamp_where
-from cosim.driver.population import CLASSES, Population, sample_population
+from cosim.driver.population import Population, sample_population
 from cosim.engine_kernel import (
     dil_step,
     dil_step_road,
@@ -41,7 +40,7 @@ from cosim.engine_kernel import (
 from cosim.fcw import host_alerts, rear_range
 from cosim.kernel_state import bind
 from cosim.metrics import headway_and_ttc
-from cosim.metrics.collisions import ROAD_COLUMNS
+from cosim.metrics.collisions import COLLISION_COLUMNS, ROAD_COLUMNS, CrashContext
 from cosim.outputs import Results, checkpoint_path, read_checkpoint
 from cosim.rundir import RunDir
 from cosim.scenario import Scenario, dump_scenario, validate_network
@@ -63,17 +62,6 @@ def network_speed_limit(bridge: SumoBridge) -> float:
     lanes = bridge.lanes
     m = lanes.allows_passenger & ~lanes.internal
     return float(lanes.speed[m].max())
-
-
-COLLISION_COLUMNS = [
-    "collider_distracted", "collider_distracted_now", "collider_emergency", "victim_accel", "victim_emergency",
-    "victim_wrecked", "victim_lane_change_age", "collider_thw", "collider_gap",
-    "collider_speed_cosim", "time", "collider", "victim", "collider_class", "victim_class",
-    "collider_speed", "victim_speed", "lane", "pos", "type", "pile_up", "block_until",
-    "collider_wrecked", "collider_speed_after", "victim_speed_after", "collider_delta_v",
-    "victim_delta_v", "collider_slide", "victim_slide",
-]
-"""collisions.parquet before attribution (which adds at_fault, at_fault_class, cause, f_*)"""
 
 
 class Engine:
@@ -182,14 +170,11 @@ class Engine:
         self.warnings = metrics.WarningLog(sc.fcw.warning_rule)
         self.thw_hist = metrics.HeadwayHistogram()
         self.ttc_hist = metrics.TtcHistogram()
-        self._thw_every = max(1, int(round(sc.output.headway_every / sc.step_length)))
-        # time headway of every row over the last few seconds (collision attribution)
-        self._thw_lag = max(1, int(round(2.0 / sc.output.headway_every)))
-        self._thw_ring = np.full((self._thw_lag, n), np.nan)
-        # every row's acceleration over the last 3 s: "the leader was braking hard" looks at the
-        # hardest braking in that window, not only at the instant of contact
-        self._acc_lag = max(1, int(round(3.0 / sc.step_length)))
-        self._acc_ring = np.zeros((self._acc_lag, n))
+        # the recent past attribution looks back on (headway, braking; its windows are
+        # AttributionParams'), sampled at the statistics' rate
+        self.crash_context = CrashContext(n, sc.step_length, sc.output.headway_every,
+                                          sc.attribution, sc.driver.reaction_time)
+        self._thw_every = self.crash_context.thw_every
         self._on = np.zeros(n, bool)  # rows on the road this step (observe_prep)
 
     def _init_dil(self) -> None:
@@ -207,10 +192,6 @@ class Engine:
         self.dyn = dynamics.init_state(self.pop.n, sc.fleet.depart_speed, vp)
         # s, when each driver last had its eyes off the road (collision attribution)
         self.last_distracted = np.full(self.pop.n, -np.inf)
-        # a crash counts as distraction-caused when the eyes were off the road within this
-        # window before it: the 1.4 s perception delay (the driver still acts on what it saw
-        # while distracted) plus 2.5 s to respond to the late view and brake
-        self.distraction_window = float(sc.driver.reaction_time) + 2.5
         self._dyn_step = dynamics.step
         self._dyn_reset = dynamics.reset
         # the fused step (cosim.engine_kernel): every array it reads or updates
@@ -278,46 +259,23 @@ class Engine:
 
     # ------------------------------------------------------------------ loop
     def _record_crashes(self, events) -> None:
-        """Crash rows with the context attribution needs (state of the step before contact)."""
-        cls = self.pop.cls
+        """Crash rows with the context attribution needs (state of the step before contact:
+        :class:`cosim.metrics.collisions.CrashContext`)."""
         st = self.bridge.state
         v, a = self._own_motion()
         dil = self.sc.mode == "dil"
+        driver = self.driver if dil else None
+        last_distracted = self.last_distracted if dil else None
         rows = []
         for ev in events:
             c = ev.collision
             i, j = c.collider, c.victim
-            lc_age = self.t - st.last_lane_change[j]
-            # the oldest sample in the ring: about 2 s before the crash
-            k_now = (self.steps_done - 1) // self._thw_every
-            thw_before = self._thw_ring[(k_now + 1) % self._thw_lag, i]
             rows += [i, j]
-            self.crash_rows.append({
-                "collider_distracted": bool(
-                    self.t - self.last_distracted[i] <= self.distraction_window) if dil else False,
-                "collider_distracted_now": bool(self.driver.distracted[i]) if dil else False,
-                "collider_emergency": bool(self.driver.emergency[i]) if dil else False,
-                "victim_accel": float(min(a[j], self._acc_ring[:, j].min())),
-                "victim_emergency": bool(self.driver.emergency[j]) if dil else False,
-                "victim_wrecked": bool(ev.pile_up),
-                "victim_lane_change_age": float(lc_age) if np.isfinite(lc_age) else np.nan,
-                "collider_thw": float(thw_before),
-                "collider_gap": float(st.gap[i]),
-                "collider_speed_cosim": float(v[i]),
-                "time": c.time, "collider": c.collider, "victim": c.victim,
-                "collider_class": CLASSES[cls[c.collider]], "victim_class": CLASSES[cls[c.victim]],
-                "collider_speed": c.collider_speed, "victim_speed": c.victim_speed,
-                "lane": c.lane, "pos": c.pos, "type": c.type, "pile_up": ev.pile_up,
-                "block_until": ev.block_until,  # final values: _finish_crash_rows
-                "collider_wrecked": bool(ev.collider_wrecked),
-                "collider_speed_after": ev.collider_speed_after,
-                "victim_speed_after": ev.victim_speed_after,
-                "collider_delta_v": ev.collider_delta_v, "victim_delta_v": ev.victim_delta_v,
-                "collider_slide": ev.collider_slide, "victim_slide": ev.victim_slide,
-            })
+            row = self.crash_context.row(ev, self.t, self.steps_done, st, v, a, self.pop.cls,
+                                         driver, last_distracted)
             if self.road is not None:  # entered the junction on red / without right of way
-                self.crash_rows[-1].update(
-                    self.road.crash_context(i, j, self.t, self._junction_window))
+                row.update(self.road.crash_context(i, j, self.t, self._junction_window))
+            self.crash_rows.append(row)
             self._crash_events.append(ev)
         self._collided_now = np.asarray(rows, np.int64)
         if self.fcw_on:
@@ -461,12 +419,6 @@ class Engine:
             self.dyn.speed[rows] = v
             self.dyn.accel[rows] = a
 
-    def _finish_crash_rows(self) -> None:
-        """What became known after a crash (slides, removal times) into its row."""
-        for row, ev in zip(self.crash_rows, self._crash_events):
-            row["collider_slide"], row["victim_slide"] = ev.collider_slide, ev.victim_slide
-            row["block_until"] = ev.block_until if math.isfinite(ev.block_until) else math.nan
-
     def _place(self, placement: list[tuple[str, float, float]]) -> None:
         if len(placement) != self.pop.n:
             raise ValueError(f"placement has {len(placement)} rows, the fleet {self.pop.n}")
@@ -554,7 +506,7 @@ class Engine:
         st = self.bridge.state
         v, a = self._own_motion()
         on = self._on
-        observe_prep(st.active, st.wrecked, on, a, self._acc_ring[k % self._acc_lag])
+        observe_prep(st.active, st.wrecked, on, a, self.crash_context.accel_row(k))
         warm = self.t >= self.sc.output.warmup  # the distributions start after the warm-up
         if self.smooth is not None and warm:
             self.smooth.add(a, on, self._cls64)
@@ -566,8 +518,8 @@ class Engine:
         if every_row:
             thw, ttc_true = headway_and_ttc(st.gap, v, st.leader_speed, where=on)
         if sample:
-            # headway history for attribution ("2 s before the crash"), at the sampling rate
-            self._thw_ring[(k // self._thw_every) % self._thw_lag] = thw
+            # headway history for attribution (the headway before the crash)
+            self.crash_context.add_headway(k, thw)
             if warm:
                 self.thw_hist.add(thw, self._cls64)  # NaN (no leader, off the road) skipped
                 self.ttc_hist.add(ttc_true, self._cls64)
@@ -739,7 +691,7 @@ class Engine:
         sc = self.sc
         from cosim.metrics import attribute_collisions
 
-        self._finish_crash_rows()
+        CrashContext.finish_rows(self.crash_rows, self._crash_events)
         cols = COLLISION_COLUMNS + (list(ROAD_COLUMNS) if self.road is not None
                                     else [])
         raw = pd.DataFrame(self.crash_rows, columns=cols)

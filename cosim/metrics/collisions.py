@@ -19,7 +19,7 @@ collider_wrecked            bool: the collider was already a wreck, sliding or p
 victim_lane_change_age      float, s: time since the victim changed lane into the collider's lane
                             (NaN/inf: no such lane change); or a bool column ``victim_cut_in``
 collider_thw                float, s: collider's time headway shortly before the crash (the
-                            engine's choice of "shortly", e.g. 2 s before; NaN: unknown)
+                            engine's: ``headway_lookback`` s before; NaN: unknown)
 collider_emergency          bool: collider was in its emergency state (default False; reported)
 ==========================  ====================================================================
 
@@ -62,10 +62,16 @@ The driver at fault is the collider (the follower), except in a cut-in crash whe
 Defaults: ``hard_brake_decel`` 3.0 m/s^2, above every class's comfortable deceleration of
 MODEL.md 3 (at most 2.73 m/s^2); ``short_headway`` 2.0 s, the aggressive-class boundary of
 MODEL.md 3; ``cut_in_window`` 3.0 s, about twice the 1.4 s perception-reaction time (MODEL.md 4.3).
+
+The context of a crash (the input columns above, as the engine records them) comes from
+:class:`CrashContext`: the recent past of every row that the attribution looks back on, over
+the windows ``headway_lookback``, ``braking_lookback`` and ``distraction_margin`` of
+:class:`AttributionParams`; :data:`COLLISION_COLUMNS` are the columns of its rows.
 """
 
 from __future__ import annotations
 
+import math
 from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import Literal
@@ -103,6 +109,19 @@ class AttributionParams:
     junction_window: float = 5.0
     """s: a crash this soon after a vehicle entered a junction on red or without right of way is
     that vehicle's (ours: crossing a 10-30 m junction at 5-15 m/s takes 1-5 s)"""
+    headway_lookback: float = 2.0
+    """s: ``collider_thw`` is the collider's time headway this long before the crash (the oldest
+    sample of a ring sampled every ``output.headway_every``, so at least one sample): the
+    headway the driver kept, before the conflict itself closed the gap (ours)"""
+    braking_lookback: float = 3.0
+    """s: ``victim_accel`` is the victim's lowest acceleration over this window before the crash
+    (every step): a leader that braked hard and had stopped, or was slowed by the contact, by
+    the time of the crash still counts as braking hard (ours)"""
+    distraction_margin: float = 2.5
+    """s: a crash is the distraction's when the collider's eyes were off the road within
+    ``driver.reaction_time`` plus this before it: for the perception delay the driver still
+    acts on what it saw while distracted, then needs about this long to respond to the late
+    view and brake (ours)"""
 
     def __post_init__(self) -> None:
         check_range("hard_brake_decel", self.hard_brake_decel, 0.0, 30.0, lo_open=True)
@@ -115,6 +134,99 @@ class AttributionParams:
               "priority", list(self.priority),
               "must be distinct causes from: " + ", ".join(known))
         check_range("junction_window", self.junction_window, 0.0, 600.0)
+        check_range("headway_lookback", self.headway_lookback, 0.0, 600.0)
+        check_range("braking_lookback", self.braking_lookback, 0.0, 600.0)
+        check_range("distraction_margin", self.distraction_margin, 0.0, 600.0)
+
+
+COLLISION_COLUMNS = [
+    "collider_distracted", "collider_distracted_now", "collider_emergency", "victim_accel",
+    "victim_emergency", "victim_wrecked", "victim_lane_change_age", "collider_thw",
+    "collider_gap", "collider_speed_cosim", "time", "collider", "victim", "collider_class",
+    "victim_class", "collider_speed", "victim_speed", "lane", "pos", "type", "pile_up",
+    "block_until", "collider_wrecked", "collider_speed_after", "victim_speed_after",
+    "collider_delta_v", "victim_delta_v", "collider_slide", "victim_slide",
+]
+"""collisions.parquet before attribution (which adds at_fault, at_fault_class, cause, f_*):
+the columns of :meth:`CrashContext.row` (the road perception adds :data:`ROAD_COLUMNS`)"""
+
+
+class CrashContext:
+    """The recent past of every row that attribution looks back on, and the crash rows built
+    from it (:meth:`row`).
+
+    Kept by the engine: the time headway of every row over the last
+    ``params.headway_lookback`` s (a ring written at the statistics' sampling rate,
+    :meth:`add_headway`) and the acceleration over the last ``params.braking_lookback`` s (a
+    ring row a step, :meth:`accel_row`, filled by the engine's observer kernel). ``n`` rows,
+    ``step_length`` s, headways sampled every ``headway_every`` s (``output.headway_every``),
+    ``reaction_time`` s the drivers' perception delay (``driver.reaction_time``).
+    """
+
+    def __init__(self, n: int, step_length: float, headway_every: float,
+                 params: AttributionParams, reaction_time: float):
+        self.thw_every = max(1, int(round(headway_every / step_length)))
+        """steps between two headway samples"""
+        self.thw_lag = max(1, int(round(params.headway_lookback / headway_every)))
+        self.thw_ring = np.full((self.thw_lag, n), np.nan)
+        self.acc_lag = max(1, int(round(params.braking_lookback / step_length)))
+        self.acc_ring = np.zeros((self.acc_lag, n))
+        self.distraction_window = float(reaction_time) + params.distraction_margin
+        """s: eyes off the road this recently before a crash make the collider distracted"""
+
+    def accel_row(self, k: int) -> np.ndarray:
+        """The ring row step ``k``'s accelerations go into (in place)."""
+        return self.acc_ring[k % self.acc_lag]
+
+    def add_headway(self, k: int, thw: np.ndarray) -> None:
+        """Step ``k``'s time headway of every row (a sampled step: ``k % thw_every == 0``)."""
+        self.thw_ring[(k // self.thw_every) % self.thw_lag] = thw
+
+    def row(self, ev, t: float, steps_done: int, state, speed: np.ndarray, accel: np.ndarray,
+            cls: np.ndarray, driver=None, last_distracted: np.ndarray | None = None) -> dict:
+        """The crash row (:data:`COLLISION_COLUMNS`) of the aftermath's event ``ev`` (a
+        :class:`cosim.sumo_bridge.aftermath.CrashEvent`) at time ``t`` after ``steps_done``
+        steps: the state of the step before contact (``state``: the bridge's fleet state;
+        ``speed``, ``accel``: cosim's own motion). ``driver`` and ``last_distracted`` (s, when
+        each driver last had its eyes off the road) in dil mode; without them (cfm) the
+        driver's columns are False."""
+        c = ev.collision
+        i, j = c.collider, c.victim
+        lc_age = t - state.last_lane_change[j]
+        # the oldest sample in the ring: about headway_lookback before the crash
+        k_now = (steps_done - 1) // self.thw_every
+        thw_before = self.thw_ring[(k_now + 1) % self.thw_lag, i]
+        dil = driver is not None
+        return {
+            "collider_distracted": bool(
+                t - last_distracted[i] <= self.distraction_window) if dil else False,
+            "collider_distracted_now": bool(driver.distracted[i]) if dil else False,
+            "collider_emergency": bool(driver.emergency[i]) if dil else False,
+            "victim_accel": float(min(accel[j], self.acc_ring[:, j].min())),
+            "victim_emergency": bool(driver.emergency[j]) if dil else False,
+            "victim_wrecked": bool(ev.pile_up),
+            "victim_lane_change_age": float(lc_age) if np.isfinite(lc_age) else np.nan,
+            "collider_thw": float(thw_before),
+            "collider_gap": float(state.gap[i]),
+            "collider_speed_cosim": float(speed[i]),
+            "time": c.time, "collider": c.collider, "victim": c.victim,
+            "collider_class": CLASSES[cls[c.collider]], "victim_class": CLASSES[cls[c.victim]],
+            "collider_speed": c.collider_speed, "victim_speed": c.victim_speed,
+            "lane": c.lane, "pos": c.pos, "type": c.type, "pile_up": ev.pile_up,
+            "block_until": ev.block_until,  # final values: finish_rows
+            "collider_wrecked": bool(ev.collider_wrecked),
+            "collider_speed_after": ev.collider_speed_after,
+            "victim_speed_after": ev.victim_speed_after,
+            "collider_delta_v": ev.collider_delta_v, "victim_delta_v": ev.victim_delta_v,
+            "collider_slide": ev.collider_slide, "victim_slide": ev.victim_slide,
+        }
+
+    @staticmethod
+    def finish_rows(rows: list[dict], events: list) -> None:
+        """What became known after each crash (slides, removal times) into its row."""
+        for row, ev in zip(rows, events):
+            row["collider_slide"], row["victim_slide"] = ev.collider_slide, ev.victim_slide
+            row["block_until"] = ev.block_until if math.isfinite(ev.block_until) else math.nan
 
 
 def _col(df: pd.DataFrame, name: str, default=None, dtype=float) -> np.ndarray:
