@@ -22,14 +22,10 @@ from bench_modes import base_scenario, cosim_mode, plain_sumo  # noqa: E402
 
 
 def wheel_nets() -> dict[str, str]:
-    import sumo
-
-    tools = Path(sumo.SUMO_HOME) / "tools"
-    return {"grid6": str(tools / "game/grid6/grid6.net.xml"),
-            "highway": str(tools / "game/highway/highway.net.xml"),
-            "ramp": str(tools / "game/ramp/ramp.net.xml"),
-            "rilsa1": str(tools / "sumolib/scenario/scenarios/RealWorld/RiLSA_example1/"
-                              "rilsa1.net.xml"),
+    """The networks of issue 15: four that ship with SUMO (``sumo:`` paths) and cosim's two."""
+    return {"grid6": "sumo:game/grid6/grid6.net.xml", "highway": "sumo:game/highway/highway.net.xml",
+            "ramp": "sumo:game/ramp/ramp.net.xml",
+            "rilsa1": "sumo:sumolib/scenario/scenarios/RealWorld/RiLSA_example1/rilsa1.net.xml",
             "urban_grid": "urban_grid", "motorway_ramp": "motorway_ramp"}
 
 

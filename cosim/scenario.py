@@ -54,8 +54,9 @@ class NetworkParams:
     """Which SUMO network the fleet drives on and how SUMO moves it sideways."""
 
     net: str = "ring_2km"
-    """a network shipped with cosim (by name: ring_2km, urban_grid, motorway_ramp) or a path to a
-    .net.xml or .net.xml.gz (relative to the scenario file)"""
+    """a network shipped with cosim (by name: ring_2km, urban_grid, motorway_ramp), one shipped with
+    SUMO (``sumo:`` and its path under SUMO's tools folder, e.g. ``sumo:game/ramp/ramp.net.xml``)
+    or a path to a .net.xml or .net.xml.gz (relative to the scenario file)"""
     lane_change: bool = True
     """SUMO's lane-change model (LC2013) moves vehicles between lanes; false: strategic changes only"""
     lookahead: float = 250.0
@@ -213,7 +214,10 @@ class Scenario:
 
 def is_net_path(net: str) -> bool:
     """Whether ``network.net`` is a file path (``.net.xml``, ``.net.xml.gz`` or anything with a
-    ``/``); otherwise it names a network shipped with cosim (:data:`NETS_DIR`)."""
+    ``/``); otherwise it names a network shipped with cosim (:data:`NETS_DIR`) or SUMO
+    (:data:`SUMO_PREFIX`: kept as given, each machine finds its own SUMO)."""
+    if net.startswith(SUMO_PREFIX):
+        return False
     return net.endswith((".xml", ".xml.gz")) or "/" in net
 
 
@@ -224,8 +228,29 @@ def shipped_networks() -> list[str]:
     return sorted(p.name for p in NETS_DIR.iterdir() if (p / f"{p.name}.net.xml").is_file())
 
 
+SUMO_PREFIX = "sumo:"
+"""``network.net = "sumo:REL"``: the file REL under the tools folder of the installed eclipse-sumo
+(the networks SUMO ships, e.g. ``sumo:game/ramp/ramp.net.xml``), wherever the wheel lives"""
+
+
+def sumo_tools_dir() -> Path:
+    """The ``tools`` folder of the installed eclipse-sumo (``$SUMO_HOME/tools``)."""
+    import os
+
+    try:
+        import sumo
+
+        home = sumo.SUMO_HOME
+    except ImportError:  # a SUMO installed without the wheel
+        home = os.environ.get("SUMO_HOME", "")
+    return Path(home) / "tools"
+
+
 def resolve_net(net: str, base_dir: str = "") -> Path:
-    """Path of a network given by name (:data:`NETS_DIR`/NAME/NAME.net.xml) or by file path."""
+    """Path of a network given by name (:data:`NETS_DIR`/NAME/NAME.net.xml), by a path under
+    SUMO's tools folder (:data:`SUMO_PREFIX`) or by file path."""
+    if net.startswith(SUMO_PREFIX):
+        return sumo_tools_dir() / net[len(SUMO_PREFIX):]
     if not is_net_path(net):
         return NETS_DIR / net / f"{net}.net.xml"
     p = Path(net).expanduser()
@@ -242,7 +267,8 @@ def validate_network(scenario: Scenario) -> None:
     if not path.is_file():
         known = shipped_networks()
         raise ConfigError("network.net", scenario.network.net,
-                          f"no such network file ({path}); shipped networks: {', '.join(known)}")
+                          f"no such network file ({path}); shipped networks: {', '.join(known)}; "
+                          f"SUMO's own: {SUMO_PREFIX}PATH under {sumo_tools_dir()}")
     lanes = net_lanes(path)
     if not lanes:
         raise ConfigError("network.net", str(path), "has no drivable lanes")

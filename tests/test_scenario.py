@@ -116,3 +116,16 @@ def test_population_file_from_ngsim_analysis_is_used(tmp_path):
     assert again.population == sc.population
     with pytest.raises(ConfigError, match="population_file"):
         load_scenario(write(tmp_path, 'population_file = "missing.toml"\n', "bad.toml"))
+
+
+def test_sumo_prefix_names_a_network_shipped_with_sumo():
+    # "sumo:REL" is REL under the installed SUMO's tools folder, kept as given in a dumped
+    # scenario (another machine resolves it with its own SUMO), and a clear error when missing
+    from cosim.scenario import scenario_to_dict, sumo_tools_dir
+
+    sc = load_scenario(overrides={"network.net": "sumo:game/ramp/ramp.net.xml"})
+    assert sc.net_file == sumo_tools_dir() / "game/ramp/ramp.net.xml"
+    assert sc.net_file.is_file()
+    assert scenario_to_dict(sc)["network"]["net"] == "sumo:game/ramp/ramp.net.xml"
+    with pytest.raises(ConfigError, match=r"network.net.*sumo:PATH under"):
+        load_scenario(overrides={"network.net": "sumo:game/no_such.net.xml"})
