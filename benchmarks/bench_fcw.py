@@ -244,9 +244,12 @@ def engine_run(algorithm: str, duration: float, backend: str, sets: list[str]):
     eng = Engine(sc, progress=False)
     n = eng.pop.n
     if backend == "numpy":
-        eng.fcw_eval = registry.evaluator(sc.fcw, backend="numpy")
-        eng.episodes = AlertEpisodes(n, sc.fcw.holdoff, backend="numpy")
-        eng.warnings = WarningLog(sc.fcw.warning_rule, backend="numpy")
+        # the FCW stage's staged path with the numpy references (cosim.fcw.stage)
+        eng.fcw.algorithm = registry.evaluator(sc.fcw, backend="numpy")
+        eng.fcw.episodes = AlertEpisodes(n, sc.fcw.holdoff, backend="numpy")
+        eng.warnings = eng.fcw.warnings = WarningLog(sc.fcw.warning_rule, backend="numpy")
+        eng.fcw.fused = False
+        eng.fcw.bind()
         eng.thw_hist = HeadwayHistogram(backend="numpy")
         eng.ttc_hist = TtcHistogram(backend="numpy")
         eng.smooth = Smoothness(n, sc.step_length, backend="numpy")
@@ -268,8 +271,8 @@ def engine_run(algorithm: str, duration: float, backend: str, sets: list[str]):
     saved = {k: getattr(cm, k) for k in kin}
     for k, fn in kin.items():
         setattr(cm, k, timed(fn, "time_headway + ttc"))
-    eng.fcw_eval = timed(eng.fcw_eval, "fcw algorithm")
-    for obj, name, label in ((eng.episodes, "update", "episodes.update"),
+    eng.fcw.algorithm = timed(eng.fcw.algorithm, "fcw algorithm")
+    for obj, name, label in ((eng.fcw.episodes, "update", "episodes.update"),
                              (eng.warnings, "update", "warnings.update"),
                              (eng.warnings, "add", "warnings.add"),
                              (eng.thw_hist, "add", "histograms add"),

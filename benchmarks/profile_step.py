@@ -75,15 +75,16 @@ def main() -> None:
     if args.staged:
         eng.fused = False
     if eng.fcw_on:
-        import cosim.engine as engine_module
+        import cosim.fcw.stage as stage_module
 
-        wrap(eng, "_fcw_step_fused", "fused FCW step (all of it)")
-        wrap(engine_module, "fcw_prepare", "  fcw_prepare (V2V tracks, ranges)")
-        wrap(engine_module, "fcw_finish", "  fcw_finish (alerts, episodes)")
+        wrap(eng.fcw, "evaluate", "FCW stage (all of it)")
+        wrap(stage_module, "fcw_prepare", "  fcw_prepare (V2V tracks, ranges)")
+        wrap(stage_module, "fcw_finish", "  fcw_finish (alerts, episodes)")
         wrap(eng.warnings, "add", "  warnings.add")
-        wrap(eng, "fcw_eval", "fcw algorithm")
-        wrap(eng.episodes, "update", "warning episodes")
-        wrap(eng.driver, "alert", "driver.alert")
+        wrap(eng.fcw, "algorithm", "fcw algorithm")
+        wrap(eng.fcw.episodes, "update", "warning episodes")
+        if eng.fcw.driver is not None:
+            wrap(eng.driver, "accept_alerts", "driver alerts")
     wrap(eng.warnings, "update", "warning near-crash tracking")
     wrap(eng.thw_hist, "add", "headway histogram")
     wrap(eng.ttc_hist, "add", "ttc histogram")

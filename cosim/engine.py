@@ -1,17 +1,38 @@
 """The co-simulation loop: SUMO (through the bridge), the SimPy clock, and cosim's models.
 
+The engine wires the parts and runs the loop; the parts do the work: :mod:`cosim.sumo_bridge`
+(SUMO, the crash aftermath, the road perception), :mod:`cosim.driver` and :mod:`cosim.dynamics`
+(their state stepped by the fused kernels of :mod:`cosim.engine_kernel`, arguments bound by
+name: :mod:`cosim.kernel_state`), :mod:`cosim.network` (the radio), :mod:`cosim.fcw.stage` (the
+FCW evaluation, warnings and tracking), :mod:`cosim.metrics` (statistics, the warning log, the
+crash context and attribution), :mod:`cosim.outputs` (results and the files of a run),
+:mod:`cosim.fcw.counterfactual` and :mod:`cosim.snapshot` (branches, checkpoints).
+
 One step (dt = the scenario's step length; :meth:`Engine._loop`, in this order):
+    stop request          SIGINT / SIGTERM / a stopped sweep: the run ends before the step
     bridge.step()         SUMO moves every vehicle at the speed sent last step; contacts read
-    aftermath             crash rows with their context; wrecks whose time is up removed,
-                          waiting drivers re-inserted
-    SimPy events          due by now: BSM batches, glances starting and ending, alert reactions
-    read + dil_step       (dil) lanes, leaders, gaps and lane changes; the road perception
-                          beyond the ring; driver -> dynamics -> the speeds to send (one fused
-                          kernel, cosim.engine_kernel); cfm: a pull when a statistic is due
-    bridge.send()         (dil) setSpeed for the speeds that changed
+    aftermath             crash rows with their context (metrics.collisions.CrashContext, not
+                          on the first step, which only inserts the fleet); wrecks whose time
+                          is up removed, waiting drivers re-inserted (fresh driver, vehicle,
+                          radio and FCW state)
+    SimPy events          due by now: BSM batches, glances starting and ending, alert reactions,
+                          scripted distractions
+    drive                 dil: bridge.read (lanes, leaders, gaps, lane changes; the road's
+                          signals beyond the ring) -> one fused kernel (fleet update, the road
+                          perception beyond the ring, driver, dynamics, the speeds to send) ->
+                          bridge.send (setSpeed for the speeds that changed) -> bridge.pose
+                          (when the radio runs); with scripted rows or ``fused = False`` the
+                          same stages one by one (pull, driver, dynamics, scripts, push);
+                          cfm: a pull when a statistic is due, the scripted rows' speeds
     slide                 sliding wrecks: their speed for the next step (over the drivers')
-    observe               radio truth -> FCW (estimates, algorithm, episodes, driver alerts),
-                          warning log, headway / TTC / jerk statistics
+    observe               (every step with dil, FCW, radio or kinematics; else when a statistic
+                          is due) rows on the road and the acceleration history; jerk, headway
+                          and TTC statistics and the headway history; open warnings' near-crash
+                          tracking; radio truth; every FCW period the FCW stage (estimates,
+                          algorithm, episodes, driver alerts, tracking error, new warnings);
+                          with counterfactuals, branches after a step with new warnings
+    trace                 the traced rows' state (``trace_rows``)
+    hook                  a checkpoint when one is due (``output.checkpoint_every``)
 """
 
 from __future__ import annotations
@@ -29,15 +50,8 @@ from cosim import outputs
 from cosim import stop as _stop
 from cosim.driver._kernels import stamp_where
 from cosim.driver.population import Population, sample_population
-from cosim.engine_kernel import (
-    dil_step,
-    dil_step_road,
-    fcw_finish,
-    fcw_prepare,
-    fcw_step_for,
-    observe_prep,
-)
-from cosim.fcw import host_alerts, rear_range
+from cosim.engine_kernel import dil_step, dil_step_road, observe_prep
+from cosim.fcw.stage import TRACK_EVERY, FcwStage
 from cosim.kernel_state import bind
 from cosim.metrics import headway_and_ttc
 from cosim.metrics.collisions import COLLISION_COLUMNS, ROAD_COLUMNS, CrashContext
@@ -114,9 +128,7 @@ class Engine:
         self.t = 0.0
         self.steps_done = 0
         self.crash_rows: list[dict[str, Any]] = []
-        # the fused kernels of cosim.engine_kernel (dil step, FCW step); False: the staged
-        # path, kernel by kernel (the same results; the tests compare the two)
-        self.fused = True
+        self._fused = True  # Engine.fused
         self._init_snapshots()
         self.road = None  # the driver's road perception (dil, networks beyond the ring)
         self._junction_window = float(scenario.attribution.junction_window)
@@ -130,7 +142,8 @@ class Engine:
 
     def _init_observers(self) -> None:
         """Radio, FCW and metrics: they observe both modes alike."""
-        from cosim import fcw, metrics
+        from cosim import metrics
+        from cosim.metrics.smoothness import Smoothness
         from cosim.network import Radio
 
         sc = self.sc
@@ -138,36 +151,25 @@ class Engine:
         self.fcw_on = sc.fcw.algorithm != "none"
         self.radio_on = self.fcw_on or sc.radio.always_on
         self.radio = None
+        self.warnings = metrics.WarningLog(sc.fcw.warning_rule)
+        self.fcw: FcwStage | None = None  # the FCW stage (cosim.fcw.stage)
         if self.radio_on:
             self.radio = Radio(self.env, sc.radio, n, self.rng["radio"],
                                length=float(sc.vehicle.length), width=float(sc.vehicle.width),
                                step=sc.step_length)
-            self.fcw_eval = fcw.evaluator(sc.fcw)
-            self.episodes = fcw.AlertEpisodes(n, sc.fcw.holdoff)
             self._fcw_every = max(1, int(round(sc.fcw.period / sc.step_length)))
-        # the fused FCW step (cosim.engine_kernel) needs the lazy compiled radio; the
-        # algorithm is its compiled twin when it has one, else the evaluator (numpy)
-        self._fcw_fused = None
-        if self.fcw_on and self.radio.estimate_kernel_args() is not None:
-            g = getattr(self.fcw_eval, "bound", None)
-            kernel, scalars = getattr(g, "kernel", None), getattr(g, "scalars", ())
-            # a row algorithm (every built-in) runs compiled into its own fused FCW step
-            self._fcw_fused = (kernel, scalars, fcw_step_for(getattr(g, "row", None)))
-        self._fcw_min_speed = float(sc.fcw.min_speed)
-        self._alert_drivers = sc.mode == "dil" and sc.fcw.driver_response
-        self._realert = bool(sc.fcw.realert)
-        # the driver model's bool and float state matrices, which the fused FCW step's alert
-        # writes (empty stand-ins when no driver responds)
-        if self._alert_drivers:
-            f, _, b, *_ = self.driver.kernel_args()
-            self._alert_bf = (b, f)
-        else:
-            self._alert_bf = (np.zeros((1, 0), bool), np.zeros((1, 0)))
-        from cosim.metrics.smoothness import Smoothness
-
-        self.smooth = Smoothness(n, sc.step_length) if self.needs_state_every_step else None
+        self._on = np.zeros(n, bool)  # rows on the road this step (observe_prep)
         self._cls64 = np.asarray(self.pop.cls, np.int64)  # class codes as the kernels take them
-        self.warnings = metrics.WarningLog(sc.fcw.warning_rule)
+        if self.fcw_on:
+            st = self.bridge.state
+            v, a = self._own_motion()
+            respond = sc.mode == "dil" and sc.fcw.driver_response
+            self.fcw = FcwStage(
+                sc.fcw, n, self._fcw_every, self.radio, self.warnings, self.pop.cls,
+                {"on": self._on, "leader": st.leader, "v": v, "a": a, "x": st.x, "y": st.y,
+                 "gap": st.gap, "leader_speed": st.leader_speed},
+                driver=self.driver if respond else None)
+        self.smooth = Smoothness(n, sc.step_length) if self.needs_state_every_step else None
         self.thw_hist = metrics.HeadwayHistogram()
         self.ttc_hist = metrics.TtcHistogram()
         # the recent past attribution looks back on (headway, braking; its windows are
@@ -175,7 +177,6 @@ class Engine:
         self.crash_context = CrashContext(n, sc.step_length, sc.output.headway_every,
                                           sc.attribution, sc.driver.reaction_time)
         self._thw_every = self.crash_context.thw_every
-        self._on = np.zeros(n, bool)  # rows on the road this step (observe_prep)
 
     def _init_dil(self) -> None:
         from cosim import dynamics
@@ -278,8 +279,8 @@ class Engine:
             self.crash_rows.append(row)
             self._crash_events.append(ev)
         self._collided_now = np.asarray(rows, np.int64)
-        if self.fcw_on:
-            self.episodes.reset(np.asarray(rows))
+        if self.fcw is not None:
+            self.fcw.reset(np.asarray(rows))
 
     def run(self) -> Results:
         sc = self.sc
@@ -530,105 +531,17 @@ class Engine:
         # wrecks keep sending (radio.wrecks_broadcast): every vehicle on the road is a sender
         self.radio.set_truth_curvature(self.t, st.x, st.y, v, a, st.heading, st.curvature,
                                        st.active if self._wrecks_send else on)
-        if k % self._fcw_every:
+        every = self._fcw_every
+        if k % every:
             return
-        if self._fcw_fused is not None and self.fused:
-            return self._fcw_step_fused(k, v, a, on, thw, ttc_true)
-        hosts = np.flatnonzero(on & (st.leader >= 0))
-        if not self.fcw_on:  # radio only: tracks scored every 10 FCW periods
-            if k % (10 * self._fcw_every) == 0 and hosts.size:
+        track = k % (TRACK_EVERY * every) == 0  # tracking error: every TRACK_EVERY periods
+        if self.fcw is not None:
+            self.fcw.evaluate(self.t, track, thw, ttc_true)
+        elif track:  # radio only: the tracks are scored all the same
+            hosts = np.flatnonzero(on & (st.leader >= 0))
+            if hosts.size:
                 tg = st.leader[hosts]
                 self.radio.record_tracking_error(self.t, hosts, tg, st.x[tg], st.y[tg], v[tg])
-            return
-        if hosts.size == 0:
-            self.episodes.update(self.t, np.zeros(self.pop.n, bool))
-            return
-        targets = st.leader[hosts]
-        est = self.radio.estimate(hosts, targets, self.t)
-        # range: host front bumper to the target's estimated rear bumper (straight line; on
-        # the 318 m ring the chord is within 0.1 % of the arc at 100 m)
-        rng_ = rear_range(est.x, est.y, est.length, est.heading, st.x, st.y, hosts)
-        vh = v[hosts]
-        alert_h = self.fcw_eval(rng_, vh, a[hosts], est.speed, est.accel)
-        alert = host_alerts(self.pop.n, hosts, alert_h, est.valid, v, self.sc.fcw.min_speed)
-        held = alert
-        if self._alert_drivers and not self._realert:
-            # a driver responding to its warning (pending or braking) stays in that episode
-            held = alert | (self.episodes.in_episode
-                            & (self.driver.alert_pending | self.driver.emergency))
-        new = self.episodes.update(self.t, held)
-        if self._alert_drivers:
-            # a new warning alerts its driver (with fcw.realert: every alert cycle does)
-            told = alert if self._realert else new
-            if self._cf_suppress is not None:  # a counterfactual branch: not this host
-                told = told & ~self._cf_suppress
-            self.driver.alert(told, self.t)
-        if k % (10 * self._fcw_every) == 0:  # tracking error: every 10 FCW periods
-            self.radio.record_tracking_error(self.t, hosts, targets, st.x[targets],
-                                             st.y[targets], v[targets], est=est)
-        rows = np.flatnonzero(new)
-        if rows.size == 0:
-            return
-        pos = np.searchsorted(hosts, rows)
-        thw_v, ttc_v = headway_and_ttc(rng_[pos], v[rows], est.speed[pos])
-        thw_t, ttc_t = self._truth_at(rows, v, on, thw, ttc_true)
-        self.warnings.add(self.t, rows, self.sc.fcw.algorithm, self.pop.cls[rows], ttc_v, thw_v,
-                          ttc_t, thw_t)
-
-    def _truth_at(self, rows, v, on, thw, ttc_true):
-        """Ground-truth (time headway, TTC) of ``rows``: from the step's arrays when they were
-        computed, else for those rows alone (the same values)."""
-        if thw is not None:
-            return thw[rows], ttc_true[rows]
-        st = self.bridge.state
-        return headway_and_ttc(st.gap[rows], v[rows], st.leader_speed[rows], where=on[rows])
-
-    def _fcw_step_fused(self, k: int, v, a, on, thw, ttc_true) -> None:
-        """The FCW part of :meth:`_observe` through the fused kernels (cosim.engine_kernel):
-        the same hosts, estimates, alerts, episodes and warnings."""
-        st = self.bridge.state
-        t = self.t
-        held = self._cf_hold() if self._cf_suppress is not None else None  # a branch (issue 18)
-        radio = self.radio
-        kernel, scalars, step = self._fcw_fused
-        ep = self.episodes
-        if step is not None:  # a row algorithm (every built-in): the whole step in one call
-            bad, hosts, targets, est, valid, rng_, ok, rows, accepted = step(
-                scalars, self._fcw_min_speed, ep.in_episode, ep.off_since, ep._threshold,
-                self._alert_drivers, self._realert, *self._alert_bf, on, st.leader, v, a, st.x, st.y, t,
-                *radio.estimate_kernel_args())
-        else:
-            bad, hosts, targets, est, valid, rng_, vh, ah = fcw_prepare(
-                on, st.leader, v, a, st.x, st.y, t, *radio.estimate_kernel_args())
-            if bad < 0:
-                if kernel is not None:  # a user's compiled twin
-                    alert_h = kernel(rng_, vh, ah, est[2], est[3], *scalars)
-                else:  # a user's numpy algorithm
-                    alert_h = self.fcw_eval(rng_, vh, ah, est[2], est[3])
-                ok, rows, accepted = fcw_finish(
-                    hosts, alert_h, valid, v, self._fcw_min_speed, t, ep.in_episode,
-                    ep.off_since, ep._threshold, self._alert_drivers, self._realert,
-                    *self._alert_bf)
-        if bad >= 0:
-            raise IndexError(f"host {hosts[bad]} / target {targets[bad]} out of range")
-        if not ok:
-            raise IndexError(f"host rows must be in 0..{self.pop.n - 1}")
-        if held is not None:
-            accepted = self._cf_release(held, accepted)
-        if accepted.size:
-            self.driver.alerted(accepted, t)
-        if k % (10 * self._fcw_every) == 0:  # tracking error: every 10 FCW periods
-            from cosim.network.radio import TrackEstimate
-
-            radio.record_tracking_error(t, hosts, targets, st.x[targets], st.y[targets],
-                                        v[targets], est=TrackEstimate(*est, valid))
-        if rows.size == 0:
-            return
-        pos = np.searchsorted(hosts, rows)
-        thw_v, ttc_v = headway_and_ttc(rng_[pos], v[rows], est[2][pos])
-        thw_t, ttc_t = self._truth_at(rows, v, on, thw, ttc_true)
-        self.warnings.add(t, rows, self.sc.fcw.algorithm, self.pop.cls[rows], ttc_v, thw_v,
-                          ttc_t, thw_t)
 
     def _drive(self) -> None:
         """Driver in the loop: perception -> driver -> dynamics -> commanded speed."""
@@ -666,8 +579,8 @@ class Engine:
         """Fresh driver, vehicle, radio and FCW state for drivers re-inserted after a crash."""
         if self.radio is not None:
             self.radio.reset_rows(rows)
-        if self.fcw_on:
-            self.episodes.reset(rows)
+        if self.fcw is not None:
+            self.fcw.reset(rows)
         if self.smooth is not None:
             self.smooth.reset(rows)
         if self.sc.mode != "dil":
@@ -676,6 +589,19 @@ class Engine:
             speed = self.bridge.state.speed[rows]
         self._dyn_reset(self.dyn, rows, speed, self.sc.vehicle)
         self.driver.reset_rows(rows, speed)
+
+    @property
+    def fused(self) -> bool:
+        """The fused kernels of :mod:`cosim.engine_kernel` (dil step, FCW step) run (default);
+        False: the staged path, kernel by kernel (the same results; the tests and benchmarks
+        compare the two)."""
+        return self._fused
+
+    @fused.setter
+    def fused(self, on: bool) -> None:
+        self._fused = bool(on)
+        if self.fcw is not None:
+            self.fcw.fused = self._fused
 
     @property
     def needs_state_every_step(self) -> bool:
@@ -720,7 +646,7 @@ class Engine:
 
     # ------------------------------------------------------------------ snapshots (issue 18)
     _snapshot_exclude = ("env", "_rundir", "_work", "out_dir", "overwrite", "progress",
-                         "_sumo_dir", "_cf", "_cf_suppress", "_step_hook", "_snap_seq",
+                         "_sumo_dir", "_cf", "_step_hook", "_snap_seq",
                          "_session_tmp", "_resume_from", "_wall_before", "_wall0", "_ck_every",
                          "_ck_path")
     """Not part of a snapshot: the SimPy environment (restarted from plain state), where the
@@ -730,7 +656,6 @@ class Engine:
         self._scripted: list[list] = []  # scripted distractions: [row, time, duration, fired]
         self._sumo_dir: Path | None = None
         self._cf = None  # the counterfactual warning outcomes (cosim.fcw.counterfactual)
-        self._cf_suppress: np.ndarray | None = None  # (n,) bool: hosts not alerted (branch)
         self._step_hook = None  # called after every step with its index (checkpoints)
         self._snap_seq = 0
         self._session_tmp = None
@@ -775,27 +700,6 @@ class Engine:
                                     commanded)
         self.aftermath.reapply_sumo()
         self._restart_env(snap["env_now"])
-
-    def _cf_hold(self) -> tuple:
-        """A counterfactual branch, before the fused FCW step: the suppressed hosts' alert
-        state (pending flag, alert time), which the step's alert may write."""
-        from cosim.driver import _kernels as K
-
-        b, f = self._alert_bf
-        rows = np.flatnonzero(self._cf_suppress)
-        return rows, b[K.B_PENDING, rows].copy(), f[K.F_ALERT_TIME, rows].copy()
-
-    def _cf_release(self, held: tuple, accepted: np.ndarray) -> np.ndarray:
-        """After it: the suppressed hosts' alert state put back and their alerts taken out of
-        ``accepted`` (so no glance of theirs ends): as if the step had not alerted them, the
-        same as the staged path's masked ``driver.alert`` (the tests compare both)."""
-        from cosim.driver import _kernels as K
-
-        rows, pending, alert_time = held
-        b, f = self._alert_bf
-        b[K.B_PENDING, rows] = pending
-        f[K.F_ALERT_TIME, rows] = alert_time
-        return accepted[~self._cf_suppress[accepted]] if accepted.size else accepted
 
     def _restart_env(self, now: float) -> None:
         """The SimPy environment at ``now`` with its processes re-created from plain state: the

@@ -16,7 +16,11 @@ estimates, ranges, the algorithm, alert flags, warning episodes, the drivers' al
 call, for an algorithm written as a row function (every built-in: :mod:`cosim.fcw.builtins`),
 which is compiled into it; for any other algorithm (a user's numpy function or kernel) two calls
 around it, :func:`fcw_prepare` and :func:`fcw_finish`. They replace ~12 Python-level operations
-a step.
+a step. Their arguments are flat (fast at numba's boundary) and bound by name
+(:mod:`cosim.kernel_state`): the dil step's after the step's readings, time and dt by the engine,
+the FCW calls' after ``t`` and ``jlast`` (the radio's last batch) by the FCW stage
+(:mod:`cosim.fcw.stage`); ``tests/test_kernel_state.py`` checks each signature against the
+providers' fields.
 
 numba's on-disk cache keys a function on its own file only, not on the functions it calls in
 other files: a change to one of the kernels they call would leave a stale compiled fused kernel
@@ -169,7 +173,7 @@ def _rows_of(mask):
 
 
 @numba.njit(cache=True)
-def _prepare(on, leader, v, a, x, y, t, jlast, sub, sub_index, ring, ring_on, ring_j, seed,
+def _prepare(t, jlast, on, leader, v, a, x, y, sub, sub_index, ring, ring_on, ring_j, seed,
              comm2, per, nakagami, fading2, pairs, gap_hist, n_gap, phase, buf, buf_tref,
              buf_slot, length, period, t0, timeout, constant_speed, max_curvature):
     n = on.size
@@ -198,7 +202,7 @@ def _prepare(on, leader, v, a, x, y, t, jlast, sub, sub_index, ring, ring_on, ri
 
 
 @numba.njit(cache=True)
-def _finish(hosts, alert_h, valid, v, min_speed, t, in_episode, off_since, threshold, respond,
+def _finish(hosts, alert_h, valid, t, v, min_speed, in_episode, off_since, threshold, respond,
             realert, b, f):
     n = in_episode.size
     none = np.zeros(0, np.int64)
@@ -227,7 +231,7 @@ def _build_fcw(digest: int):
     # dispatcher would put the dispatcher's per-process id into the cache key (a recompile,
     # ~1 s, in every process); only the digest may be a cell
     @numba.njit(cache=True)
-    def fcw_prepare(on, leader, v, a, x, y, t, jlast, sub, sub_index, ring, ring_on, ring_j,
+    def fcw_prepare(t, jlast, on, leader, v, a, x, y, sub, sub_index, ring, ring_on, ring_j,
                     seed, comm2, per, nakagami, fading2, pairs, gap_hist, n_gap, phase, buf,
                     buf_tref, buf_slot, length, period, t0, timeout, constant_speed,
                     max_curvature):
@@ -236,7 +240,7 @@ def _build_fcw(digest: int):
         the range to the estimated rear bumper and the host's own speed and acceleration.
         ``bad`` is estimate_lazy's (>= 0: a row out of range)."""
         bad, hosts, targets, est, valid, rng, vh, ah = _prepare(
-            on, leader, v, a, x, y, t, jlast, sub, sub_index, ring, ring_on, ring_j, seed,
+            t, jlast, on, leader, v, a, x, y, sub, sub_index, ring, ring_on, ring_j, seed,
             comm2, per, nakagami, fading2, pairs, gap_hist, n_gap, phase, buf, buf_tref,
             buf_slot, length, period, t0, timeout, constant_speed, max_curvature)
         if digest < 0:  # never; the digest in the closure is in numba's cache key
@@ -244,7 +248,7 @@ def _build_fcw(digest: int):
         return bad, hosts, targets, est, valid, rng, vh, ah
 
     @numba.njit(cache=True)
-    def fcw_finish(hosts, alert_h, valid, v, min_speed, t, in_episode, off_since, threshold,
+    def fcw_finish(hosts, alert_h, valid, t, v, min_speed, in_episode, off_since, threshold,
                    respond, realert, b, f):
         """host_alerts -> episode update -> (with ``respond``) the drivers' alert. Returns
         whether the host rows were in range, the rows with a new warning (ascending) and the
@@ -252,14 +256,14 @@ def _build_fcw(digest: int):
         new warning alerts its driver, and a driver responding to a warning (alert pending or
         braking) stays in that warning's episode; with it every alert cycle alerts the driver
         again (the rule before issue 14)."""
-        ok, new_rows, accepted = _finish(hosts, alert_h, valid, v, min_speed, t, in_episode,
+        ok, new_rows, accepted = _finish(hosts, alert_h, valid, t, v, min_speed, in_episode,
                                          off_since, threshold, respond, realert, b, f)
         if digest < 0:
             ok = False
         return ok, new_rows, accepted
 
-    def fcw_step(par, min_speed, in_episode, off_since, threshold, respond, realert, b, f, on,
-                 leader, v, a, x, y, t, jlast, sub, sub_index, ring, ring_on, ring_j, seed,
+    def fcw_step(t, jlast, par, min_speed, in_episode, off_since, threshold, respond, realert,
+                 b, f, on, leader, v, a, x, y, sub, sub_index, ring, ring_on, ring_j, seed,
                  comm2, per, nakagami, fading2, pairs, gap_hist, n_gap, phase, buf, buf_tref,
                  buf_slot, length, period, t0, timeout, constant_speed, max_curvature):
         """fcw_prepare -> the algorithm (its row loop ``_ALERTS`` with the row's scalars
@@ -267,14 +271,14 @@ def _build_fcw(digest: int):
         valid, rng`` and fcw_finish's ``ok, new_rows, accepted``. A template: compiled per row
         function by :func:`fcw_step_for`."""
         bad, hosts, targets, est, valid, rng, vh, ah = _prepare(
-            on, leader, v, a, x, y, t, jlast, sub, sub_index, ring, ring_on, ring_j, seed,
+            t, jlast, on, leader, v, a, x, y, sub, sub_index, ring, ring_on, ring_j, seed,
             comm2, per, nakagami, fading2, pairs, gap_hist, n_gap, phase, buf, buf_tref,
             buf_slot, length, period, t0, timeout, constant_speed, max_curvature)
         if bad >= 0 or digest < 0:
             none = np.zeros(0, np.int64)
             return bad, hosts, targets, est, valid, rng, True, none, none
         alert_h = _ALERTS(rng, vh, ah, est[2], est[3], par)  # noqa: F821 (a global of each step)
-        ok, new_rows, accepted = _finish(hosts, alert_h, valid, v, min_speed, t, in_episode,
+        ok, new_rows, accepted = _finish(hosts, alert_h, valid, t, v, min_speed, in_episode,
                                          off_since, threshold, respond, realert, b, f)
         return bad, hosts, targets, est, valid, rng, ok, new_rows, accepted
 
@@ -295,10 +299,10 @@ def fcw_digest(row) -> int:
 def fcw_step_for(row):
     """The fused FCW step with the row function ``row`` (an algorithm's ``bound.row``, see
     :func:`cosim.fcw._kernels.bind_loop`) compiled in, memoised; None for None (an algorithm
-    that is not a row function: the engine calls it between :func:`fcw_prepare` and
-    :func:`fcw_finish`). Called as ``step(par, min_speed, ...)`` with the row's scalars ``par``
-    (the bound algorithm's ``scalars``); the arguments after them are those of the template
-    ``fcw_step`` in :func:`_build_fcw`."""
+    that is not a row function: the FCW stage calls it between :func:`fcw_prepare` and
+    :func:`fcw_finish`). Called as ``step(t, jlast, par, min_speed, ...)``, the row's scalars
+    ``par`` (the bound algorithm's ``scalars``) among the arguments of the template
+    ``fcw_step`` in :func:`_build_fcw`, which :class:`cosim.fcw.stage.FcwStage` binds by name."""
     if row is None:
         return None
     step = _FCW_STEPS.get(row)

@@ -23,13 +23,14 @@ def params_of(kernel) -> tuple[str, ...]:
     return tuple(inspect.signature(fn).parameters)
 
 
-def bind(kernel, state: Mapping, first: str) -> tuple:
-    """The values of ``state`` for ``kernel``'s parameters from ``first`` on, in its order.
+def bind(kernel, state: Mapping, first: str, stop: str | None = None) -> tuple:
+    """The values of ``state`` for ``kernel``'s parameters from ``first`` on, in its order
+    (with ``stop``: up to the parameter before ``stop``).
 
     Raises KeyError naming every parameter ``state`` does not provide.
     """
     names = params_of(kernel)
-    tail = names[names.index(first):]
+    tail = names[names.index(first):names.index(stop) if stop is not None else None]
     missing = [p for p in tail if p not in state]
     if missing:
         raise KeyError(f"{getattr(kernel, '__name__', kernel)} needs {missing}, which the "

@@ -363,12 +363,29 @@ class DriverModel(_DriverBase):
         Full braking (pedal -1) starts at ``t + alert_reaction_time`` and lasts until the exit
         rule of the module docstring holds. Alerts for drivers in emergency are ignored.
         """
+        accepted = self.accept_alerts(rows, t)
+        if accepted.size:
+            self.alerted(accepted, t)
+
+    def accept_alerts(self, rows: np.ndarray, t: float) -> np.ndarray:
+        """The compiled part of :meth:`alert` (:func:`cosim.driver._kernels.driver_alert`):
+        the alerts of ``rows`` (int indices or (n,) bool mask) at ``t`` pending; returns the
+        rows that accepted them while distracted, ascending (int64), whose glances
+        :meth:`alerted` then ends (the caller's to call)."""
         if type(rows) is not np.ndarray or rows.dtype != np.int64:
             rows = _rows(rows).astype(np.int64, copy=False)
         out = np.empty(rows.shape[0], dtype=np.int64)
-        k = K.driver_alert(rows, float(t), self._b, self._f, out)
-        if k:
-            self.alerted(out[:k], t)
+        return out[:K.driver_alert(rows, float(t), self._b, self._f, out)]
+
+    def alert_state(self, rows: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """(pending flag, alert time s) of ``rows``, copies: what an alert writes."""
+        return self._b[K.B_PENDING, rows].copy(), self._f[K.F_ALERT_TIME, rows].copy()
+
+    def set_alert_state(self, rows: np.ndarray, pending: np.ndarray,
+                        alert_time: np.ndarray) -> None:
+        """Put back what :meth:`alert_state` gave (an alert undone)."""
+        self._b[K.B_PENDING, rows] = pending
+        self._f[K.F_ALERT_TIME, rows] = alert_time
 
     def alerted(self, rows: np.ndarray, t: float) -> None:
         """What :meth:`alert` does in Python after its kernel

@@ -77,7 +77,7 @@ class Counterfactuals:
         self.branching = False
         self.n_total = int(round(sc.duration / sc.step_length))
         self.window_steps = int(math.ceil(sc.fcw.warning_rule.horizon / sc.step_length)) + 2
-        self.shadow = not engine._alert_drivers
+        self.shadow = not engine.fcw.respond
         n = engine.pop.n
         # the host state an alert writes, as it was before this step's FCW evaluation
         self._pre = {"alert_time": np.zeros(n), "pending": np.zeros(n, bool),
@@ -97,7 +97,7 @@ class Counterfactuals:
         e = self.e
         if self.branching:
             return self._branch_observe(k)
-        fcw_step = k % e._fcw_every == 0
+        fcw_step = k % e.fcw.every == 0
         if fcw_step and not self.shadow:
             self._save_pre(k)
         n0 = len(e.warnings)
@@ -189,7 +189,7 @@ class Counterfactuals:
                 self._undo_alert(h)
                 suppress = np.zeros(e.pop.n, bool)
                 suppress[h] = True
-                e._cf_suppress = suppress
+                e.fcw.suppress = suppress
                 self.branching = True
                 self._branch_w = w
                 s0 = e.steps_done
@@ -199,7 +199,7 @@ class Counterfactuals:
                     pass
                 finally:
                     self.branching = False
-                    e._cf_suppress = None
+                    e.fcw.suppress = None
                 wl = e.warnings
                 rec["min_ttc"] = float(wl._f[1, w])  # the window's minimum true TTC
                 rec["censored"] = bool(wl._outcome[w] == 0)

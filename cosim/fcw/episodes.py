@@ -43,6 +43,19 @@ class AlertEpisodes:
         self.off_since = np.full(n, np.nan)
         """(n,) float, s: time of the first alert-off evaluation in the episode (NaN: alert on)"""
 
+    @property
+    def threshold(self) -> float:
+        """s: an episode ends once its alert has been off this long (``holdoff`` less 1e-9, so
+        that an alert off for exactly ``holdoff`` by the clock ends it despite rounding)."""
+        return self._threshold
+
+    def kernel_state(self) -> dict:
+        """The state :func:`cosim.fcw._kernels.episodes_update_kernel` takes after the alerts,
+        by its parameter names (:mod:`cosim.kernel_state`; the arrays updated in place), for
+        callers that run it inside a kernel of their own (the FCW stage's fused step)."""
+        return {"in_episode": self.in_episode, "off_since": self.off_since,
+                "threshold": self._threshold}
+
     def update(self, t: float, alert: np.ndarray) -> np.ndarray:
         """Feed the alerts of one evaluation at time ``t`` (s); returns (n,) bool new warnings.
 

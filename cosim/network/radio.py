@@ -296,9 +296,22 @@ class Radio:
 
     def estimate_kernel_args(self) -> tuple | None:
         """What :func:`cosim.network._kernels.estimate_lazy` takes between ``t`` and ``out``
-        (the radio's state now, updated in place by the kernel), for callers that run it inside
-        a kernel of their own (the engine's fused FCW step); None for the eager or numpy radio."""
+        (``last_batch``, then :meth:`estimate_kernel_state` in the kernel's order); None for
+        the eager or numpy radio."""
         return self.reception.kernel_args()
+
+    def estimate_kernel_state(self) -> dict | None:
+        """What :func:`cosim.network._kernels.estimate_lazy` takes after ``jlast`` and before
+        ``out``, by its parameter names (:mod:`cosim.kernel_state`; the radio's state, updated
+        in place by the kernel), for callers that run it inside a kernel of their own (the
+        FCW stage's fused step, :mod:`cosim.fcw.stage`); None for the eager or numpy radio."""
+        return self.reception.kernel_state()
+
+    @property
+    def last_batch(self) -> int:
+        """The index of the last BSM batch sent (``estimate_lazy``'s ``jlast``: -1 before the
+        first)."""
+        return self.tx.batches - 1
 
     def record_tracking_error(
         self,

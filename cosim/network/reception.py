@@ -36,6 +36,7 @@ from typing import Any
 import numpy as np
 
 from cosim.dynamics.bicycle import yaw_rate
+from cosim.kernel_state import bind
 from cosim.network import _kernels
 from cosim.network.broadcast import Broadcasts
 from cosim.network.estimator import TrackEstimate
@@ -132,6 +133,10 @@ class Reception:
 
     def kernel_args(self) -> tuple | None:
         """``Radio.estimate_kernel_args`` (None: no compiled estimate to hand out)."""
+        return None
+
+    def kernel_state(self) -> dict | None:
+        """``Radio.estimate_kernel_state`` (None: no compiled estimate to hand out)."""
         return None
 
     def _forget(self, rows: np.ndarray) -> None:
@@ -369,17 +374,28 @@ class LazyReception(_Compiled, LazyState):
                                     self.pairs, st.gap_hist, st.n_gap)
         self._check_rows(bad, hosts, targets)
 
+    def kernel_state(self) -> dict:
+        """What :func:`_kernels.estimate_lazy` takes after ``jlast`` and before ``out``, by its
+        parameter names (:mod:`cosim.kernel_state`): the radio's state, fixed after
+        ``__init__`` (its arrays are updated in place by the kernel); ``jlast`` is
+        ``tx.batches - 1``, the batch count the only part that changes."""
+        p, tx, st = self.params, self.tx, self.stats
+        return {"sub": tx.sub, "sub_index": tx.sub_index, "ring": self.ring,
+                "ring_on": self.ring_on, "ring_j": self.ring_j, "seed": self.seed,
+                "comm2": self.comm2, "per": p.per, "nakagami": self.nakagami,
+                "fading2": self.fading2, "pairs": self.pairs, "gap_hist": st.gap_hist,
+                "n_gap": st.n_gap, "phase": tx.phase, "buf": tx.buf, "buf_tref": tx.buf_tref,
+                "buf_slot": tx.buf_slot, "length": tx.length, "period": p.period, "t0": tx.t0,
+                "timeout": p.track_timeout, "constant_speed": self.constant_speed,
+                "max_curvature": p.max_curvature}
+
     def kernel_args(self) -> tuple:
-        """What :func:`_kernels.estimate_lazy` takes between ``t`` and ``out`` (the radio's
-        state now, updated in place by the kernel)."""
+        """What :func:`_kernels.estimate_lazy` takes between ``t`` and ``out``: ``jlast``,
+        then :meth:`kernel_state` in the kernel's order."""
         static = self._est_static
         if static is None:  # everything but the batch count is fixed after __init__
-            p, tx, st = self.params, self.tx, self.stats
-            static = self._est_static = (
-                tx.sub, tx.sub_index, self.ring, self.ring_on, self.ring_j, self.seed,
-                self.comm2, p.per, self.nakagami, self.fading2, self.pairs, st.gap_hist,
-                st.n_gap, tx.phase, tx.buf, tx.buf_tref, tx.buf_slot, tx.length,
-                p.period, tx.t0, p.track_timeout, self.constant_speed, p.max_curvature)
+            static = self._est_static = bind(_kernels.estimate_lazy, self.kernel_state(),
+                                             "sub", stop="out")
         return (self.tx.batches - 1, *static)
 
     def estimate(self, hosts: np.ndarray, targets: np.ndarray, t: float) -> TrackEstimate:

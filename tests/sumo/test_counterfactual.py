@@ -187,9 +187,9 @@ def _ring(**ov):
 
 
 def test_fused_and_staged_branches_agree_to_the_bit(monkeypatch):
-    """A branch runs the fused FCW step with the host's alert held and put back
-    (Engine._cf_hold / _cf_release); the staged path masks the host out of driver.alert.
-    Both must give every warning the same counterfactual columns."""
+    """A branch runs the FCW stage with the host's alert held and put back
+    (FcwStage._hold / _release), the fused step and the staged path alike. Both must give
+    every warning the same counterfactual columns."""
     from cosim.engine import run
     from cosim.fcw import counterfactual as cfm
 
@@ -197,11 +197,11 @@ def test_fused_and_staged_branches_agree_to_the_bit(monkeypatch):
     orig = cfm.Counterfactuals._branches
 
     def staged(self, todo):
-        saved, self.e._fcw_fused = self.e._fcw_fused, None
+        self.e.fcw.fused = False
         try:
             return orig(self, todo)
         finally:
-            self.e._fcw_fused = saved
+            self.e.fcw.fused = True
 
     monkeypatch.setattr(cfm.Counterfactuals, "_branches", staged)
     slow = run(_ring())

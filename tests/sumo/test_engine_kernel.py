@@ -48,7 +48,7 @@ def test_fused_step_equals_staged_step(over, user_algorithm):
     if over.get("fcw.algorithm") == "user":
         over = {**over, "fcw.algorithm": user_algorithm}
     (e1, r1), (e2, r2) = _run(True, **over), _run(False, **over)
-    assert e1._fcw_fused is not None or "fcw.algorithm" not in over
+    assert e1.fcw is None or (e1.fcw.compiled and not e2.fcw.fused)
     assert len(r1.collisions) > 0 or len(r1.warnings) > 0  # the run exercises crashes/alerts
     assert r1.collisions.equals(r2.collisions)
     assert r1.warnings.equals(r2.warnings)
@@ -57,8 +57,8 @@ def test_fused_step_equals_staged_step(over, user_algorithm):
     for a, b in zip(e1.driver.kernel_args(), e2.driver.kernel_args()):
         np.testing.assert_array_equal(a, b)
     if e1.fcw_on:
-        np.testing.assert_array_equal(e1.episodes.in_episode, e2.episodes.in_episode)
-        np.testing.assert_array_equal(e1.episodes.off_since, e2.episodes.off_since)
+        np.testing.assert_array_equal(e1.fcw.episodes.in_episode, e2.fcw.episodes.in_episode)
+        np.testing.assert_array_equal(e1.fcw.episodes.off_since, e2.fcw.episodes.off_since)
     np.testing.assert_array_equal(e1.last_distracted, e2.last_distracted)
     st1, st2 = e1.bridge.state, e2.bridge.state
     for name in ("pos", "lane", "leader", "gap", "leader_speed", "active", "wrecked", "x", "y"):
