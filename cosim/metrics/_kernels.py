@@ -18,43 +18,10 @@ _jit = numba.njit(cache=True, nogil=True)
 
 
 @_jit
-def time_headway_kernel(gap, v, where):
-    """(n,) float64 gap / v, NaN where v <= 0, the gap is negative or not finite, or
-    ``where`` (bool, (n,) or (0,) = everywhere) is False."""
-    n = gap.shape[0]
-    out = np.empty(n, np.float64)
-    masked = where.shape[0] > 0
-    for i in range(n):
-        g = gap[i]
-        s = v[i]
-        if s > 0.0 and g >= 0.0 and math.isfinite(g) and (not masked or where[i]):
-            out[i] = g / s
-        else:
-            out[i] = np.nan
-    return out
-
-
-@_jit
-def ttc_kernel(gap, v, v_leader, where):
-    """(n,) float64 gap / (v - v_leader), NaN unless v > 0, closing, gap finite and >= 0, and
-    ``where`` (bool, (n,) or (0,) = everywhere) is True."""
-    n = gap.shape[0]
-    out = np.empty(n, np.float64)
-    masked = where.shape[0] > 0
-    for i in range(n):
-        g = gap[i]
-        s = v[i]
-        closing = s - v_leader[i]
-        if s > 0.0 and closing > 0.0 and g >= 0.0 and math.isfinite(g) and (not masked or where[i]):
-            out[i] = g / closing
-        else:
-            out[i] = np.nan
-    return out
-
-
-@_jit
 def headway_ttc_kernel(gap, v, v_leader, where):
-    """Both of the above in one pass: ((n,) time headway, (n,) TTC), float64, s."""
+    """((n,) time headway gap / v, (n,) TTC gap / (v - v_leader)), float64, s, in one pass:
+    NaN where v <= 0, the gap is negative or not finite, or ``where`` (bool, (n,) or (0,) =
+    everywhere) is False; the TTC also where the follower is not closing (v <= v_leader)."""
     n = gap.shape[0]
     thw = np.empty(n, np.float64)
     ttc = np.empty(n, np.float64)

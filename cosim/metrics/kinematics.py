@@ -4,8 +4,9 @@ Both return NaN where the quantity is undefined, never a sentinel: time headway 
 finite gap >= 0; TTC additionally needs the follower to be closing (v > v_leader). A negative gap
 (overlap at a crash) is undefined too.
 
-``time_headway`` and ``ttc`` run a compiled kernel (:mod:`cosim.metrics._kernels`) for 1-D
-inputs of one length and fall back to the numpy references (``time_headway_reference``,
+``time_headway``, ``ttc`` and ``headway_and_ttc`` run one compiled kernel
+(:func:`cosim.metrics._kernels.headway_ttc_kernel`, both in one pass) for 1-D inputs of one
+length and fall back to the numpy references (``time_headway_reference``,
 ``ttc_reference``; same results) for anything else (scalars, broadcasting).
 """
 
@@ -28,6 +29,23 @@ def _where(where, shape) -> np.ndarray | None:
     return w if w.shape == shape else None
 
 
+def _compiled(gap, v, v_leader, where) -> tuple[np.ndarray, np.ndarray] | None:
+    """(time headway, TTC) from the kernel for 1-D float inputs of one length (``where``
+    too), else None (scalars, broadcasting: the references)."""
+    if gap.ndim == 1 and v.shape == gap.shape and v_leader.shape == gap.shape:
+        w = _where(where, gap.shape)
+        if w is not None:
+            return _k.headway_ttc_kernel(gap, v, v_leader, w)
+    return None
+
+
+def _masked(out: np.ndarray, where) -> np.ndarray:
+    """A reference's ``out`` with NaN where ``where`` is False."""
+    if where is not None:
+        out[~np.broadcast_to(np.asarray(where, bool), out.shape)] = np.nan
+    return out
+
+
 def time_headway(gap, v, where=None) -> np.ndarray:
     """Time headway tau = s / v (compiled; see :func:`time_headway_reference`).
 
@@ -36,14 +54,10 @@ def time_headway(gap, v, where=None) -> np.ndarray:
     """
     gap = np.ascontiguousarray(gap, dtype=_F64)
     v = np.ascontiguousarray(v, dtype=_F64)
-    if gap.ndim == 1 and v.shape == gap.shape:
-        w = _where(where, gap.shape)
-        if w is not None:
-            return _k.time_headway_kernel(gap, v, w)
-    out = time_headway_reference(gap, v)
-    if where is not None:
-        out[~np.broadcast_to(np.asarray(where, bool), out.shape)] = np.nan
-    return out
+    both = _compiled(gap, v, v, where)  # (the TTC half, not closing, is unused)
+    if both is not None:
+        return both[0]
+    return _masked(time_headway_reference(gap, v), where)
 
 
 def ttc(gap, v, v_leader, where=None) -> np.ndarray:
@@ -55,14 +69,10 @@ def ttc(gap, v, v_leader, where=None) -> np.ndarray:
     gap = np.ascontiguousarray(gap, dtype=_F64)
     v = np.ascontiguousarray(v, dtype=_F64)
     v_leader = np.ascontiguousarray(v_leader, dtype=_F64)
-    if gap.ndim == 1 and v.shape == gap.shape and v_leader.shape == gap.shape:
-        w = _where(where, gap.shape)
-        if w is not None:
-            return _k.ttc_kernel(gap, v, v_leader, w)
-    out = ttc_reference(gap, v, v_leader)
-    if where is not None:
-        out[~np.broadcast_to(np.asarray(where, bool), out.shape)] = np.nan
-    return out
+    both = _compiled(gap, v, v_leader, where)
+    if both is not None:
+        return both[1]
+    return _masked(ttc_reference(gap, v, v_leader), where)
 
 
 def headway_and_ttc(gap, v, v_leader, where=None) -> tuple[np.ndarray, np.ndarray]:
@@ -73,11 +83,11 @@ def headway_and_ttc(gap, v, v_leader, where=None) -> tuple[np.ndarray, np.ndarra
     gap = np.ascontiguousarray(gap, dtype=_F64)
     v = np.ascontiguousarray(v, dtype=_F64)
     v_leader = np.ascontiguousarray(v_leader, dtype=_F64)
-    if gap.ndim == 1 and v.shape == gap.shape and v_leader.shape == gap.shape:
-        w = _where(where, gap.shape)
-        if w is not None:
-            return _k.headway_ttc_kernel(gap, v, v_leader, w)
-    return time_headway(gap, v, where), ttc(gap, v, v_leader, where)
+    both = _compiled(gap, v, v_leader, where)
+    if both is not None:
+        return both
+    return (_masked(time_headway_reference(gap, v), where),
+            _masked(ttc_reference(gap, v, v_leader), where))
 
 
 def time_headway_reference(gap, v) -> np.ndarray:

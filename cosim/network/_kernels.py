@@ -73,6 +73,23 @@ def _extrapolate1(x, y, v, a, h, w, dt, constant_speed, max_curvature):
             kappa * v_end)
 
 
+@numba.njit(cache=True, inline="always")
+def delivery_nakagami(d2, per, fading2):
+    """P(delivered) at squared distance ``d2`` (m^2): (1 - per) times the Nakagami-m (m = 3)
+    reception probability, ``fading2`` the fading range squared (the numpy reference:
+    :func:`cosim.network.loss.nakagami_reception`)."""
+    u = d2 / fading2
+    return (1.0 - per) * (math.exp(-3.0 * u) * (1.0 + 3.0 * u + 4.5 * u * u))
+
+
+@numba.njit(cache=True, inline="always")
+def pair_d2(truth, a, b):
+    """m^2: the squared distance between rows ``a`` and ``b`` of ``truth`` (x row 0, y row 1)."""
+    dx = truth[0, a] - truth[0, b]
+    dy = truth[1, a] - truth[1, b]
+    return dx * dx + dy * dy
+
+
 @numba.njit(cache=True)
 def range_pairs(truth, pa, pb, comm2, in_a, in_b, in_d2):
     """In-range pairs of the Verlet list: writes them to in_a, in_b, in_d2; returns the count."""
@@ -80,9 +97,7 @@ def range_pairs(truth, pa, pb, comm2, in_a, in_b, in_d2):
     for q in range(pa.shape[0]):
         a = pa[q]
         b = pb[q]
-        dx = truth[0, a] - truth[0, b]
-        dy = truth[1, a] - truth[1, b]
-        d2 = dx * dx + dy * dy
+        d2 = pair_d2(truth, a, b)
         if d2 <= comm2:
             in_a[m] = a
             in_b[m] = b
@@ -304,8 +319,7 @@ def batch(phase, g, row, sb, sub_mode, active, sub_index, truth, t_truth, buf, b
         sender = in_a[q] if first else in_b[q]
         if phase == 0:
             if nakagami:
-                u = in_d2[q] / fading2
-                p_ok = (1.0 - per) * (math.exp(-3.0 * u) * (1.0 + 3.0 * u + 4.5 * u * u))
+                p_ok = delivery_nakagami(in_d2[q], per, fading2)
                 ok = uniforms[i] < p_ok
             else:
                 byte = np.int64(lossbytes[i])
@@ -544,12 +558,9 @@ def lazy_links(pa, pb, truth, sub_index, sb, sub_mode, g, seed, per, nakagami, f
     for q in range(pa.shape[0]):
         a = pa[q]
         b = pb[q]
-        dx = truth[0, a] - truth[0, b]
-        dy = truth[1, a] - truth[1, b]
-        d2 = dx * dx + dy * dy
+        d2 = pair_d2(truth, a, b)
         if nakagami:
-            u = d2 / fading2
-            p_ok = (1.0 - per) * (math.exp(-3.0 * u) * (1.0 + 3.0 * u + 4.5 * u * u))
+            p_ok = delivery_nakagami(d2, per, fading2)
         db = np.int64(math.sqrt(d2) * inv_bin)
         if db > n_dist - 1:
             db = n_dist - 1
@@ -620,8 +631,7 @@ def lazy_resolve(hosts, targets, jlast, sub, sub_index, ring, ring_on, ring_j, s
             if d2 > comm2:
                 continue
             if nakagami:
-                u = d2 / fading2
-                p_ok = (1.0 - per) * (math.exp(-3.0 * u) * (1.0 + 3.0 * u + 4.5 * u * u))
+                p_ok = delivery_nakagami(d2, per, fading2)
             if link_uniform(seed, g, s, h, n) < p_ok:
                 if base >= 0:
                     gap = g - base
@@ -752,8 +762,7 @@ def lazy_sample(truth, active, sub_index, sb, sub_mode, g, seed, per, nakagami, 
                     if d2 > comm2:
                         continue
                     if nakagami:
-                        u = d2 / fading2
-                        p_ok = (1.0 - per) * (math.exp(-3.0 * u) * (1.0 + 3.0 * u + 4.5 * u * u))
+                        p_ok = delivery_nakagami(d2, per, fading2)
                     na = 0
                     nd = 0
                     if not sub_mode or sub_index[a] == sb:
