@@ -84,12 +84,15 @@ class Engine:
     def __init__(self, scenario: Scenario, out_dir: str | Path | None = None,
                  progress: bool | None = None,
                  placement: list[tuple[str, float, float]] | None = None,
-                 trace_rows: list[int] | None = None, *, overwrite: bool = False):
+                 trace_rows: list[int] | None = None, *, overwrite: bool = False,
+                 resume_from: dict[str, Any] | None = None):
         """``placement``: (lane id, front-bumper lane position m, speed m/s) per row instead of
         the even spread; ``trace_rows``: rows whose speed, acceleration, pedal, driving state
         and gap are recorded every step (``Results.traces``). ``out_dir``: a path or an opened
         :class:`cosim.rundir.RunDir` (the run writes into a private directory moved into place
-        at the end); ``overwrite``: a finished run there may be replaced (``--force``)."""
+        at the end); ``overwrite``: a finished run there may be replaced (``--force``);
+        ``resume_from``: a checkpoint (:func:`read_checkpoint`) the run continues from
+        (:func:`resume_engine`)."""
         validate_network(scenario)
         self.placement = placement
         self.trace_rows = np.asarray(trace_rows if trace_rows is not None else [], np.int64)
@@ -130,6 +133,7 @@ class Engine:
         self.crash_rows: list[dict[str, Any]] = []
         self._fused = True  # Engine.fused
         self._init_snapshots()
+        self._resume_from = resume_from  # a checkpoint to start from
         self.road = None  # the driver's road perception (dil, networks beyond the ring)
         self._junction_window = float(scenario.attribution.junction_window)
         if scenario.mode == "dil":
@@ -659,7 +663,6 @@ class Engine:
         self._step_hook = None  # called after every step with its index (checkpoints)
         self._snap_seq = 0
         self._session_tmp = None
-        self._resume_from: dict[str, Any] | None = None  # a checkpoint to start from
         self._wall_before = 0.0  # s of wall clock before the checkpoint a run resumed from
         self._ck_every = 0  # steps between checkpoints (0: none)
         self._wall0 = 0.0
@@ -825,9 +828,7 @@ def resume_engine(out_dir, scenario: Scenario | None = None, **kw) -> Engine:
         return Engine(scenario, out_dir=out_dir, **kw)
     kw.setdefault("placement", data["placement"])
     kw.setdefault("trace_rows", data["trace_rows"] or None)
-    e = Engine(data["scenario"], out_dir=out_dir, overwrite=True, **kw)
-    e._resume_from = data
-    return e
+    return Engine(data["scenario"], out_dir=out_dir, overwrite=True, resume_from=data, **kw)
 
 
 def resume(out_dir: str | Path, progress: bool | None = False) -> Results:
