@@ -96,7 +96,7 @@ class Engine:
         validate_network(scenario)
         self.placement = placement
         self.trace_rows = np.asarray(trace_rows if trace_rows is not None else [], np.int64)
-        self._traces: list[np.ndarray] = []
+        self._traces = outputs.Traces(self.trace_rows, scenario.mode)
         self.scripts: dict[int, Any] = {}
         self.sc = scenario
         self._rundir = out_dir if isinstance(out_dir, RunDir) else None
@@ -372,7 +372,6 @@ class Engine:
         dil = sc.mode == "dil"
         tracing = self.trace_rows.size > 0
         aftermath = self.aftermath
-        env = self.env
         step, pull, observe = bridge.step, bridge.pull, self._observe
         drive = self._drive if dil else self._apply_scripts
         stopping = _stop.is_set
@@ -394,6 +393,7 @@ class Engine:
             _, back = aftermath.update(t)
             if back.size:
                 self._reset_rows(back)
+            env = self.env  # (a restore in the last step may have started a new one)
             while env.peek() <= t:  # SimPy events due by now (radio, distraction, ...)
                 env.step()
             sampled = every == 1 or k % every == 0
@@ -474,31 +474,13 @@ class Engine:
         self.driver.distract(np.array([ep[0]]), env.now, ep[2])
 
     def _trace(self) -> None:
-        r = self.trace_rows
-        st = self.bridge.state
         v, a = self._own_motion()
-        if self.sc.mode == "dil":
-            pedal = self.driver.pedal[r]
-            state = self.driver.state[r].astype(float)
-            a_ref = self.driver.a_ref[r]
-            distracted = self.driver.distracted[r].astype(float)
-            seen_gap = self.driver.perceived_gap[r]
-        else:
-            pedal = state = a_ref = distracted = seen_gap = np.full(r.size, np.nan)
-        self._traces.append(np.column_stack([
-            np.full(r.size, self.t), r, v[r], a[r], pedal, state, a_ref, st.gap[r],
-            st.leader_speed[r], st.pos[r], st.lane[r], distracted, seen_gap, st.leader[r]]))
+        self._traces.record(self.t, self.bridge.state, v, a,
+                            self.driver if self.sc.mode == "dil" else None)
 
     def traces(self) -> pd.DataFrame:
-        cols = ["time", "row", "speed", "accel", "pedal", "state", "a_ref", "gap",
-                "leader_speed", "pos", "lane", "distracted", "perceived_gap", "leader"]
-        if not self._traces:
-            return pd.DataFrame(columns=cols)
-        df = pd.DataFrame(np.vstack(self._traces), columns=cols)
-        df["row"] = df["row"].astype(int)
-        df["leader"] = df["leader"].astype(int)
-        df["mode"] = self.sc.mode
-        return df
+        """The traced rows' state every step (:class:`cosim.outputs.Traces`)."""
+        return self._traces.frame()
 
     def _own_motion(self) -> tuple[np.ndarray, np.ndarray]:
         """(speed, acceleration) of every row: cosim's dynamics in dil, SUMO's in cfm."""
@@ -705,13 +687,10 @@ class Engine:
         self._restart_env(snap["env_now"])
 
     def _restart_env(self, now: float) -> None:
-        """The SimPy environment at ``now`` with its processes re-created from plain state: the
-        radio's broadcasts at the batch due next, scripted distractions that have not fired.
-        (The environment object stays: the loop holds it. SimPy 4 keeps its clock in ``_now``
-        and its events in ``_queue``.)"""
-        env = self.env
-        env._now = now
-        env._queue.clear()
+        """A new SimPy environment at ``now`` with its processes re-created from plain state:
+        the radio's broadcasts at the batch due next, scripted distractions that have not
+        fired (the loop takes ``self.env`` anew every step)."""
+        self.env = env = simpy.Environment(initial_time=now)
         if self.radio is not None:
             self.radio.restart(env)
         for i, ep in enumerate(self._scripted):

@@ -63,6 +63,49 @@ def _write_json(path: Path, data: dict[str, Any]) -> None:
 
 
 # ---------------------------------------------------------------------- tables and summary
+TRACE_COLUMNS = ["time", "row", "speed", "accel", "pedal", "state", "a_ref", "gap",
+                 "leader_speed", "pos", "lane", "distracted", "perceived_gap", "leader"]
+"""traces.parquet's columns (and ``mode``)"""
+
+
+class Traces:
+    """traces.parquet: the state of the traced ``rows`` every step (``Engine(trace_rows=)``)
+    in ``mode`` ("dil" or "cfm": without a driver model the driver's columns are NaN)."""
+
+    def __init__(self, rows: np.ndarray, mode: str):
+        self.rows = rows
+        self.mode = mode
+        self._blocks: list[np.ndarray] = []
+
+    def record(self, t: float, state, speed: np.ndarray, accel: np.ndarray,
+               driver=None) -> None:
+        """This step's rows: the bridge's fleet ``state``, cosim's own ``speed`` and
+        ``accel``, the ``driver`` model's pedal, state, reference acceleration, attention and
+        perceived gap (dil)."""
+        r = self.rows
+        if driver is not None:
+            pedal = driver.pedal[r]
+            mode = driver.state[r].astype(float)
+            a_ref = driver.a_ref[r]
+            distracted = driver.distracted[r].astype(float)
+            seen_gap = driver.perceived_gap[r]
+        else:
+            pedal = mode = a_ref = distracted = seen_gap = np.full(r.size, np.nan)
+        self._blocks.append(np.column_stack([
+            np.full(r.size, t), r, speed[r], accel[r], pedal, mode, a_ref, state.gap[r],
+            state.leader_speed[r], state.pos[r], state.lane[r], distracted, seen_gap,
+            state.leader[r]]))
+
+    def frame(self) -> pd.DataFrame:
+        if not self._blocks:
+            return pd.DataFrame(columns=TRACE_COLUMNS)
+        df = pd.DataFrame(np.vstack(self._blocks), columns=TRACE_COLUMNS)
+        df["row"] = df["row"].astype(int)
+        df["leader"] = df["leader"].astype(int)
+        df["mode"] = self.mode
+        return df
+
+
 def vehicles_frame(pop, odometer: np.ndarray, collisions: pd.DataFrame) -> pd.DataFrame:
     """vehicles.parquet: the population's rows with the SUMO id, the distance driven (m) and
     the crashes each driver was in (as collider or victim)."""
