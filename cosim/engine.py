@@ -223,7 +223,7 @@ class Engine:
 
         b = self.bridge
         L = b.lanes
-        table = read_road(b.net_file, b.lane_index, b.edge_code, b._lane_edge, b._drive_lanes,
+        table = read_road(b.net_file, b.lane_index, b.edge_code, b.lane_edge, b.drive_lanes,
                           L.speed, L.length)
         if not table.acts:
             return None

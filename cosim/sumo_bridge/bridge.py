@@ -171,8 +171,8 @@ class SumoBridge:
         self._use_traci = use_traci
         self._started = False
         # lanes the fleet can use, for insertion: normal, passenger-allowed lanes
-        self._drive_lanes = np.flatnonzero(self.lanes.allows_passenger & ~self.lanes.internal)
-        if self._drive_lanes.size == 0:
+        self.drive_lanes = np.flatnonzero(self.lanes.allows_passenger & ~self.lanes.internal)
+        if self.drive_lanes.size == 0:
             raise ValueError(f"{self.net_file}: no lane allows passenger cars")
         self._lane_ids = list(self.lanes.ids)
         # dil (read every step), many lanes per vehicle (city grids and their junction lanes):
@@ -185,7 +185,7 @@ class SumoBridge:
         self._mark = np.zeros(len(self._lane_ids), bool)
         edge_code = {e: i for i, e in enumerate(dict.fromkeys(self.lanes.edge))}
         self.edge_code = edge_code  # edge id -> code (lanes of an edge are contiguous)
-        self._lane_edge = np.array([edge_code[e] for e in self.lanes.edge], np.int64)
+        self.lane_edge = np.array([edge_code[e] for e in self.lanes.edge], np.int64)
         self.road = None  # cosim.sumo_bridge.road.RoadPerception (dil), told every route
         self.rerouted = 0  # vehicles that took another turn, stuck at the end of their lane
         self._index_in_edge = np.asarray(self.lanes.index_in_edge, np.int64)
@@ -323,7 +323,7 @@ class SumoBridge:
 
     def insert_fleet_evenly(self, speed: float = 0.0) -> None:
         """Spread the fleet evenly over all drivable lanes (by total lane length)."""
-        lanes = self._drive_lanes
+        lanes = self.drive_lanes
         lengths = self.lanes.length[lanes]
         total = float(lengths.sum())
         spacing = total / self.n
@@ -377,9 +377,9 @@ class SumoBridge:
         """
         st = self.state
         act = np.flatnonzero((st.active | st.pending) & (st.lane >= 0))
-        lanes = self._drive_lanes
+        lanes = self.drive_lanes
         on = act[np.isin(st.lane[act], lanes)]
-        # vehicles by (lane in _drive_lanes order, position); one gap before each and one at
+        # vehicles by (lane in drive_lanes order, position); one gap before each and one at
         # the end of every lane
         lane_rank = np.empty(int(self.lanes.length.size), np.int64)
         lane_rank[lanes] = np.arange(lanes.size)
@@ -422,7 +422,7 @@ class SumoBridge:
         st = self.state
         act = np.flatnonzero((st.active | st.pending) & (st.lane >= 0))
         out = []
-        for lane in self._drive_lanes:
+        for lane in self.drive_lanes:
             on = act[st.lane[act] == lane]
             length = float(self.lanes.length[lane])
             if on.size == 0:
@@ -550,7 +550,7 @@ class SumoBridge:
         st = self.state
         rows, lanes, counts, pos, speed, f_leader, f_gap, dt = self.read()
         _k.pull_update(rows, lanes, counts, pos, speed, not self.override, f_leader, f_gap,
-                       self.t, dt, self._lane_edge, self._index_in_edge, self._length,
+                       self.t, dt, self.lane_edge, self._index_in_edge, self._length,
                        self._min_gap, st.pending, st.active, st.lane, st.last_lane_change,
                        st.pos, st.speed, st.accel, self._prev_speed, st.leader, st.gap,
                        st.leader_speed)
@@ -572,7 +572,7 @@ class SumoBridge:
         (:func:`cosim.kernel_state.bind`): static lane and vehicle tables, the fleet state and
         the push bookkeeping, all updated in place by the kernel."""
         st = self.state
-        return {"lane_edge": self._lane_edge, "index_in_edge": self._index_in_edge,
+        return {"lane_edge": self.lane_edge, "index_in_edge": self._index_in_edge,
                 "veh_length": self._length, "min_gap": self._min_gap, "pending": st.pending,
                 "active": st.active, "wrecked": st.wrecked, "lane": st.lane,
                 "last_lane_change": st.last_lane_change, "st_pos": st.pos, "st_speed": st.speed,
@@ -772,7 +772,7 @@ class SumoBridge:
         "api", "v", "sim", "_get_pos", "_get_speed", "_get_leader", "_set_speed",
         "_get_lane_ids", "_id_count",
         # static tables of the network (read once; nothing changes them)
-        "lanes", "lane_index", "succ", "_lane_ids", "_drive_lanes", "_near",
+        "lanes", "lane_index", "succ", "_lane_ids", "drive_lanes", "_near",
     )
     """What :meth:`snapshot` leaves out of the bridge's ``__dict__`` (everything else, arrays
     added later included, is captured generically by :mod:`cosim.snapshot`)."""

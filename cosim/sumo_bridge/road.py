@@ -327,7 +327,7 @@ class RoadPerception:
                 "v0_base": self.v0_base, "v0_out": self.v0_out, "route": self.route,
                 "rlen": self.rlen, "ri": self.ri, "rf": self.rf,
                 "lane_internal": b.lanes.internal, "lane_length": b.lanes.length,
-                "lane_speed": b.lanes.speed, "lane_edge": b._lane_edge,
+                "lane_speed": b.lanes.speed, "lane_edge": b.lane_edge,
                 "edge_lane0": T.edge_lane0, "lane_link0": T.lane_link0,
                 "link_to_lane": T.link_to_lane, "link_to_edge": T.link_to_edge,
                 "link_via_len": T.link_via_len, "link_via_speed": T.link_via_speed,

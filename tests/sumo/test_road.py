@@ -86,7 +86,7 @@ def test_static_tables_of_a_priority_merge():
 
     net = wheel_net("game/ramp/ramp.net.xml")
     b = SumoBridge(net, n=2, step_length=0.1, seed=1)
-    T = read_road(net, b.lane_index, b.edge_code, b._lane_edge, b._drive_lanes,
+    T = read_road(net, b.lane_index, b.edge_code, b.lane_edge, b.drive_lanes,
                   b.lanes.speed, b.lanes.length)
     ids = b.lanes.ids
 
