@@ -37,8 +37,10 @@ One step (dt = the scenario's step length; :meth:`Engine._loop`, in this order):
 
 from __future__ import annotations
 
+import contextlib
 import tempfile
 import time
+from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
 
@@ -372,7 +374,7 @@ class Engine:
         dil = sc.mode == "dil"
         tracing = self.trace_rows.size > 0
         aftermath = self.aftermath
-        step, pull, observe = bridge.step, bridge.pull, self._observe
+        step, pull, observe = bridge.step, bridge.pull, self.observe
         drive = self._drive if dil else self._apply_scripts
         stopping = _stop.is_set
         hook = self._step_hook  # checkpoints and counterfactual bookkeeping (issue 18)
@@ -488,8 +490,11 @@ class Engine:
             return self.dyn.speed, self.dyn.accel
         return self.bridge.state.speed, self.bridge.state.accel
 
-    def _observe(self, k: int) -> None:
-        """Radio truth, FCW, warnings and the streaming statistics of this step."""
+    def observe(self, k: int) -> None:
+        """The observers of step ``k`` (the step's index; the loop calls this after the step's
+        drive): radio truth, FCW, warnings and the streaming statistics. Public for the
+        counterfactual bookkeeping (:meth:`cosim.fcw.counterfactual.Counterfactuals.observe`),
+        which runs in its place and calls it."""
         st = self.bridge.state
         v, a = self._own_motion()
         on = self._on
@@ -711,7 +716,26 @@ class Engine:
         """Step until the simulated time ``until`` (s; whole steps)."""
         n = int(round(until / self.sc.step_length))
         if n > self.steps_done:
-            self._loop(n, None)
+            self.run_steps(n)
+
+    def run_steps(self, n_steps: int) -> None:
+        """Run the steps ``steps_done .. n_steps - 1`` (none when ``n_steps <= steps_done``),
+        without a progress bar, in a started simulation (inside :meth:`run` or after
+        :meth:`start`): a counterfactual branch's window, :meth:`advance` in steps. An exception
+        raised by an observer ends it (the steps done so far stay done)."""
+        self._loop(n_steps, None)
+
+    @contextlib.contextmanager
+    def step_hook_suspended(self) -> Iterator[None]:
+        """No per-step hook (the checkpoints of ``output.checkpoint_every``) inside the block:
+        a counterfactual branch's steps must not write the run's checkpoint from the branch's
+        world. The hook is back when the block ends, also on an exception; a loop already
+        running keeps the hook it started with."""
+        hook, self._step_hook = self._step_hook, None
+        try:
+            yield
+        finally:
+            self._step_hook = hook
 
     def peek_results(self) -> Results:
         """:class:`Results` of the run so far (closes the open warning windows: restore a

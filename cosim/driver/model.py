@@ -175,6 +175,14 @@ class _DriverBase:
         return z
 
     @property
+    def attention(self) -> Distraction:
+        """The drivers' attention process (:class:`cosim.driver.distraction.Distraction`): each
+        row's glance state (``distracted``, ``captured``, ``phase_end``) and ``next_end``, the
+        earliest time a phase ends (a row whose ``phase_end`` is set earlier lowers it). Its
+        arrays are shared with the compiled step: write into them in place, never rebind."""
+        return self._attention
+
+    @property
     def distracted(self) -> np.ndarray:
         """(n,) bool attention state (True: eyes off the road)."""
         return self._attention.distracted

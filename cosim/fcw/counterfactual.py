@@ -101,19 +101,17 @@ class Counterfactuals:
         if fcw_step and not self.shadow:
             self._save_pre(k)
         n0 = len(e.warnings)
-        e._observe(k)
+        e.observe(k)
         n1 = len(e.warnings)
         if n1 > n0:
             self._new_warnings(k, np.arange(n0, n1))
 
     def _save_pre(self, k: int) -> None:
-        from cosim.driver import _kernels as K
-
         d = self.e.driver
-        att = d._attention
+        att = d.attention
         p = self._pre
-        np.copyto(p["alert_time"], d._f[K.F_ALERT_TIME])
-        np.copyto(p["pending"], d._b[K.B_PENDING])
+        np.copyto(p["alert_time"], d.alert_time)
+        np.copyto(p["pending"], d.alert_pending)
         np.copyto(p["distracted"], att.distracted)
         np.copyto(p["captured"], att.captured)
         np.copyto(p["phase_end"], att.phase_end)
@@ -121,13 +119,10 @@ class Counterfactuals:
 
     def _undo_alert(self, h: int) -> None:
         """The host's alert state back to before this step's FCW evaluation."""
-        from cosim.driver import _kernels as K
-
         d = self.e.driver
-        att = d._attention
+        att = d.attention
         p = self._pre
-        d._f[K.F_ALERT_TIME, h] = p["alert_time"][h]
-        d._b[K.B_PENDING, h] = p["pending"][h]
+        d.set_alert_state(h, p["pending"][h], p["alert_time"][h])
         att.distracted[h] = p["distracted"][h]
         att.captured[h] = p["captured"][h]
         att.phase_end[h] = p["phase_end"][h]
@@ -150,7 +145,7 @@ class Counterfactuals:
 
     def _new_warnings(self, k: int, ids: np.ndarray) -> None:
         e = self.e
-        hosts = e.warnings._host[ids]
+        hosts = e.warnings.host_rows(ids)
         branch = []
         for w, h in zip(ids.tolist(), hosts.tolist()):
             if self.shadow or not self._alert_changed(h):
@@ -164,13 +159,11 @@ class Counterfactuals:
             self._branches(branch)
 
     def _alert_changed(self, h: int) -> bool:
-        from cosim.driver import _kernels as K
-
         d = self.e.driver
-        att = d._attention
+        att = d.attention
         p = self._pre
-        now = (d._f[K.F_ALERT_TIME, h], d._b[K.B_PENDING, h], att.distracted[h],
-               att.captured[h], att.phase_end[h])
+        pending, alert_time = d.alert_state(h)
+        now = (alert_time, pending, att.distracted[h], att.captured[h], att.phase_end[h])
         before = (p["alert_time"][h], p["pending"][h], p["distracted"][h], p["captured"][h],
                   p["phase_end"][h])
         return any(not (a == b or (a != a and b != b)) for a, b in zip(now, before))
@@ -180,7 +173,17 @@ class Counterfactuals:
         w0 = time.perf_counter()
         snap = e.snapshot()
         n_crash = len(e.crash_rows)
-        hook, e._step_hook = e._step_hook, None
+        try:
+            # a branch writes no checkpoint: the run's step hook is back after the branches
+            with e.step_hook_suspended():
+                self._run_branches(todo, snap, n_crash)
+        finally:
+            self.wall += time.perf_counter() - w0
+
+    def _run_branches(self, todo: list[tuple[int, int]], snap: dict[str, Any],
+                      n_crash: int) -> None:
+        """The branches of ``todo`` (warning id, host) from ``snap``, then the run restored."""
+        e = self.e
         try:
             for q, (w, h) in enumerate(todo):
                 if q:
@@ -194,15 +197,15 @@ class Counterfactuals:
                 self._branch_w = w
                 s0 = e.steps_done
                 try:
-                    e._loop(min(self.n_total, s0 + self.window_steps), None)
+                    e.run_steps(min(self.n_total, s0 + self.window_steps))
                 except _BranchDone:
                     pass
                 finally:
                     self.branching = False
                     e.fcw.suppress = None
                 wl = e.warnings
-                rec["min_ttc"] = float(wl._f[1, w])  # the window's minimum true TTC
-                rec["censored"] = bool(wl._outcome[w] == 0)
+                rec["min_ttc"] = wl.window_min_ttc(w)
+                rec["censored"] = wl.window_open(w)  # cut by the end of the run
                 rec["t_end"] = float(e.t)
                 rec["steps"] = int(e.steps_done - s0)
                 rec["crashes"] = [(float(c["time"]), int(c["collider"]), int(c["victim"]))
@@ -220,14 +223,11 @@ class Counterfactuals:
             raise
         else:
             e.restore(snap)
-        finally:
-            e._step_hook = hook
-            self.wall += time.perf_counter() - w0
 
     def _branch_observe(self, k: int) -> None:
         e = self.e
-        e._observe(k)
-        if e.warnings._outcome[self._branch_w] != 0:  # the window closed: outcome known
+        e.observe(k)
+        if not e.warnings.window_open(self._branch_w):  # the window closed: outcome known
             raise _BranchDone
 
     # -------------------------------------------------------------- outputs

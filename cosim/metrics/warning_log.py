@@ -108,6 +108,22 @@ class WarningLog:
         """Number of warnings whose classification window is still open."""
         return self._n_open
 
+    # ---------------------------------------------------------------- one warning's state
+    def host_rows(self, ids) -> np.ndarray:
+        """(k,) int64: the host rows of the warnings ``ids`` (ids as :meth:`add` returned them;
+        a copy)."""
+        return self._host[: self._n][ids]
+
+    def window_min_ttc(self, w: int) -> float:
+        """s: the minimum ground-truth TTC of warning ``w``'s host over its classification
+        window so far (the ``min_ttc_true`` of :meth:`frame`; NaN while undefined)."""
+        return float(self._f[_MIN, : self._n][w])
+
+    def window_open(self, w: int) -> bool:
+        """True while warning ``w`` has no outcome yet: its classification window has not been
+        closed by :meth:`update` (expired, or the host collided) or by :meth:`close`."""
+        return bool(self._outcome[: self._n][w] == 0)
+
     @property
     def _open(self) -> np.ndarray:
         """(n_open,) int64 ids of the open windows (a view)."""

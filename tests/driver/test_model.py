@@ -383,7 +383,7 @@ def test_strong_looming_in_the_periphery_catches_the_eyes(helpers):
     m.distract(np.array([0]), 100 * DT, 5.0)
     # the leader brakes: closing 8 m/s at 30 m is an inverse TTC of 0.27 /s > 0.25
     r = drive(m, 30, speed=12.0, gap=lambda k: 30.0 - 0.8 * (k - 100), vl=4.0, k0=100)
-    assert m._attention.captured[0] and m._attention.distracted[0]  # episode cut short
+    assert m.attention.captured[0] and m.attention.distracted[0]  # episode cut short
     ped = r["pedal"][:, 0]
     assert not np.all(ped == ped[0])  # the foot moves again (braking 1.4 s later)
     assert ped[-1] < 0
@@ -393,7 +393,7 @@ def test_strong_looming_in_the_periphery_catches_the_eyes(helpers):
     drive(m2, 100, speed=12.0, gap=30.0, vl=12.0)
     m2.distract(np.array([0]), 100 * DT, 5.0)
     r2 = drive(m2, 30, speed=12.0, gap=lambda k: 30.0 - 0.8 * (k - 100), vl=4.0, k0=100)
-    assert not m2._attention.captured[0]
+    assert not m2.attention.captured[0]
     assert r2["state"][-1, 0] == FREE_FLOW
 
 

@@ -144,6 +144,26 @@ def test_warning_log_classification():
     assert not f["censored"].any()
 
 
+def test_warning_log_one_warnings_state():
+    """host_rows, window_min_ttc and window_open: what frame() gives, while the windows run."""
+    log = WarningLog(WarningRuleParams(horizon=1.0, ttc_threshold=1.5))
+    ids = log.add(0.0, [3, 1], "camp", [0, 1], 3.0, 1.0, [nan, 4.0], 1.0)
+    assert log.host_rows(ids).tolist() == [3, 1]
+    assert np.isnan(log.window_min_ttc(0)) and log.window_min_ttc(1) == 4.0
+    log.update(0.5, np.array([9.0, 2.5, 9.0, 1.2]), [])
+    assert (log.window_min_ttc(0), log.window_min_ttc(1)) == (1.2, 2.5)
+    assert log.window_open(0) and log.window_open(1)
+    log.update(0.7, np.array([9.0, 9.0, 9.0, 9.0]), [1])  # host 1 collides: its window closes
+    assert log.window_open(0) and not log.window_open(1)
+    log.update(1.0, np.array([9.0, 9.0, 9.0, 9.0]), [])  # expired
+    assert not log.window_open(0)
+    f = log.frame()
+    assert f["host"].tolist() == log.host_rows(np.arange(2)).tolist()
+    assert f["min_ttc_true"].tolist() == [log.window_min_ttc(0), log.window_min_ttc(1)]
+    with pytest.raises(IndexError):  # no such warning (the buffers hold more columns)
+        log.window_open(2)
+
+
 def test_warning_log_threshold_is_configurable_and_instant_rule():
     f = run_log(WarningRuleParams(horizon=3.0, ttc_threshold=2.0)).frame()
     assert f["outcome"].astype(str).tolist() == ["positive", "collision", "positive"]

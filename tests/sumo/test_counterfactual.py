@@ -217,3 +217,27 @@ def test_counterfactuals_with_realert():
     assert len(w) > 0 and (w["cf_branch_steps"] > 0).all()
     assert set(w["cf_outcome"].astype(str)) <= {"prevented", "unavoidable", "unneeded",
                                                 "induced", "censored"}
+
+
+def test_run_steps_and_a_suspended_step_hook():
+    """What a branch uses of the engine: run_steps runs whole steps up to a step count (none
+    when there), step_hook_suspended takes the per-step hook away for its block, also when the
+    block fails."""
+    sc = scenario_from_dict({"mode": "dil", "duration": 2.0, "fleet": {"vehicles": 2},
+                             "network": {"lane_change": False}})
+    e = Engine(sc, progress=False)
+    e.start()
+    try:
+        calls: list[int] = []
+        e._step_hook = calls.append  # the hook checkpoints install (Engine._init_checkpoints)
+        e.run_steps(5)
+        e.run_steps(3)
+        assert e.steps_done == 5 and calls == [0, 1, 2, 3, 4]
+        with pytest.raises(RuntimeError), e.step_hook_suspended():
+            e.run_steps(8)
+            raise RuntimeError("inside the block")
+        assert e.steps_done == 8 and calls == [0, 1, 2, 3, 4]
+        e.run_steps(9)
+        assert calls == [0, 1, 2, 3, 4, 8]
+    finally:
+        e.close()
