@@ -35,13 +35,13 @@ def plain_sumo(sc) -> float:
             b.insert_fleet_evenly(sc.fleet.depart_speed)
             step = b.api.simulationStep
             step()
-            b.pull()  # marks the fleet active: _extend_routes looks only at active vehicles
+            b.pull()  # marks the fleet active: extend_routes looks only at active vehicles
             extend_every = int(round(10.0 / sc.step_length))
             t0 = time.perf_counter()
             for k in range(n_steps - 1):
                 step()
                 if k % extend_every == 0:  # the routes cosim keeps extending (negligible cost)
-                    b._extend_routes()
+                    b.extend_routes()
             return (time.perf_counter() - t0) * n_steps / max(1, n_steps - 1)
         finally:
             b.close()

@@ -116,3 +116,30 @@ def test_any_true():
     assert not k.any_true(a)
     a[299] = True
     assert k.any_true(a)
+
+
+def test_candidate_lanes_reads_lanes_ahead_only_for_vehicles_that_can_reach_them():
+    # lanes: 0 and 1 one edge (siblings), 2 the lane after them, 3 unrelated
+    from cosim.sumo_bridge._kernels import CROSS_MARGIN, candidate_lanes
+
+    near0 = np.array([0, 3, 6, 7, 8])
+    near = np.array([0, 1, 2, 0, 1, 2, 2, 3])
+    sib0 = np.array([0, 2, 4, 5, 6])
+    sib = np.array([0, 1, 0, 1, 2, 3])
+    length = np.array([100.0, 100.0, 50.0, 80.0])
+    mark = np.zeros(4, bool)
+    active = np.array([True, True, False, False])
+    pending = np.array([False, False, True, False])
+    lane = np.array([0, 3, 3, -1])
+    speed = np.array([10.0, 10.0, 0.0, 0.0])
+    # row 0 far from the end of lane 0: its edge only; row 2 pending on lane 3
+    pos = np.array([50.0, 10.0, 0.0, 0.0])
+    got = candidate_lanes(active, pending, lane, pos, speed, 0.1, length, near0, near, sib0,
+                          sib, mark)
+    assert got.tolist() == [0, 1, 3]
+    assert not mark.any()
+    # row 0 within reach of the end (its step of 1 m plus the margin): the lane ahead too
+    pos[0] = 100.0 - 1.0 - CROSS_MARGIN + 1e-9
+    got = candidate_lanes(active, pending, lane, pos, speed, 0.1, length, near0, near, sib0,
+                          sib, mark)
+    assert got.tolist() == [0, 1, 2, 3]

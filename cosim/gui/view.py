@@ -106,7 +106,7 @@ class GuiEngine(Engine):
         self.color_calls = 0
         self._shot_pending: Path | None = None
         bridge = self.bridge
-        bridge._use_traci = True  # same API as libsumo; sumo-gui speaks only TraCI
+        bridge.use_traci = True  # same API as libsumo; sumo-gui speaks only TraCI
         self._real_start = bridge.start
         self._real_step = bridge.step
         bridge.start = self._start_gui
@@ -129,7 +129,7 @@ class GuiEngine(Engine):
         o = self.options
         settings = self._gui_dir / "view.xml"
         settings.write_text(GUI_SETTINGS.format(exaggeration=o.exaggeration))
-        self.bridge._extra += [
+        self.bridge.extra_args += [
             "--start", "--quit-on-end", "--delay", "0",
             "--window-size", f"{o.window[0]},{o.window[1]}",
             "--gui-settings-file", str(settings),

@@ -236,16 +236,29 @@ def predict_positions(rows, nonempty, counts, active, lane, st_pos, speed, ts, v
     return k
 
 
+CROSS_MARGIN = 1.0  # m: a vehicle this near its lane's end after the step may be past it
+
+
 @njit(cache=True)
-def candidate_lanes(active, pending, lane, near0, near, mark):
-    """Sorted indices of the lanes where the fleet can be now: the neighbourhood
-    (:func:`cosim.sumo_bridge.geometry.lane_neighbourhood`) of every lane a vehicle was on at
-    the last read or is being inserted on. ``mark`` (L,) bool scratch, left all False."""
+def candidate_lanes(active, pending, lane, pos, speed, ts, lane_length, near0, near, sib0, sib,
+                    mark):
+    """Sorted indices of the lanes where the fleet can be now
+    (:func:`cosim.sumo_bridge.geometry.lane_neighbourhood`): for a vehicle that was on lane l at
+    the last read and whose commanded ``speed`` x ``ts`` cannot take it within ``CROSS_MARGIN``
+    of the lane's end, l and its edge's other lanes (a lane change); for one that can, and for
+    one being inserted, those and the lanes up to two ahead. ``mark`` (L,) bool scratch, left
+    all False. (A vehicle outside these lanes is found by the reader's count check.)"""
     for r in range(active.size):
-        if (active[r] or pending[r]) and lane[r] >= 0:
-            ln = lane[r]
+        ln = lane[r]
+        if ln < 0:
+            continue
+        if pending[r] or (active[r] and not (
+                pos[r] + speed[r] * ts + CROSS_MARGIN < lane_length[ln])):
             for q in range(near0[ln], near0[ln + 1]):
                 mark[near[q]] = True
+        elif active[r]:
+            for q in range(sib0[ln], sib0[ln + 1]):
+                mark[sib[q]] = True
     out = np.flatnonzero(mark)
     mark[out] = False
     return out

@@ -229,7 +229,7 @@ class Aftermath:
         ids = self.bridge.ids
         for r, vr in zip(rows.tolist(), v.tolist()):
             if ids[r] is not None and st.active[r]:
-                self.bridge._set_speed(ids[r], vr)
+                self.bridge.raw_set_speed(ids[r], vr)
         self.wreck_speed[rows] = v
         self.slid[rows] += v * dt
         st.speed[rows] = v
@@ -386,7 +386,7 @@ class Aftermath:
             if rows.size:
                 if forward:
                     k = rows[np.argmin(st.pos[rows])]
-                    out = (dist + float(st.pos[k] - self.bridge._length[k]), int(k))
+                    out = (dist + float(st.pos[k] - self.bridge.veh_length[k]), int(k))
                 else:
                     k = rows[np.argmax(st.pos[rows])]
                     out = (dist + float(L[nxt] - st.pos[k]), int(k))
@@ -419,7 +419,7 @@ class Aftermath:
         """
         st = self.bridge.state
         br = self.bridge
-        length = float(br._length[row])
+        length = float(br.veh_length[row])
         d = br.types[row]
         cache: dict = {}
         self._relaxed = None
@@ -460,8 +460,8 @@ class Aftermath:
                         need = np.maximum(
                             self.secure_gap(behind, v_b, row, u, tau=INSERT_TAU),
                             self.comfortable_gap(behind, v_b, u, v_lim / d.speed_factor
-                                                 * fb.speed_factor) - br._min_gap[behind])
-                    back = back + br._min_gap[behind] + need
+                                                 * fb.speed_factor) - br.min_gap[behind])
+                    back = back + br.min_gap[behind] + need
                 front = np.full(u.size, hi_eff)
                 if v_a is not None:
                     if strict:

@@ -164,11 +164,11 @@ class SumoBridge:
         self.types: list[DriverType] | None = None
         self._prev_speed = np.zeros(n)
         self._last_pull_t = 0.0
-        self._routes: dict[int, list[str]] = {}
+        self.routes: dict[int, list[str]] = {}
         self._route_check_every = 10.0  # s between route-extension checks
         self._next_route_check = 0.0
-        self._extra = list(extra_args or [])
-        self._use_traci = use_traci
+        self.extra_args = list(extra_args or [])  # more SUMO options (the GUI adds its own)
+        self.use_traci = use_traci  # TraCI instead of libsumo (sumo-gui speaks only TraCI)
         self._started = False
         # lanes the fleet can use, for insertion: normal, passenger-allowed lanes
         self.drive_lanes = np.flatnonzero(self.lanes.allows_passenger & ~self.lanes.internal)
@@ -192,7 +192,7 @@ class SumoBridge:
         self._empty = np.zeros(0)  # stands in for an array a kernel does not read
         self._rows_buf = np.empty(n, np.int64)  # rows of the vehicles pull() found, lane by lane
         self._need_buf = np.empty(n, np.int64)  # read(): vehicles whose position SUMO is asked
-        self.predict_positions = not any("ballistic" in a for a in self._extra)
+        self.predict_positions = not any("ballistic" in a for a in self.extra_args)
         """dil: lane positions of vehicles that stayed on their lane are computed (pos + v TS,
         SUMO's Euler update), not read; off with the ballistic update"""
         self.verify_positions = False  # tests: read every position too and compare (exact)
@@ -207,8 +207,10 @@ class SumoBridge:
         self._pending_since = np.full(n, np.inf)
         self.pending_timeout = 1.0  # s a vehicle may wait for SUMO's insertion before a retry  # rows whose vehicle reached the end of its route
         self._odo_base = np.zeros(n)  # m driven by the driver's earlier (removed) vehicles
-        self._min_gap = np.full(n, MIN_GAP)
-        self._length = np.full(n, 4.5)
+        # m, per row: the vType's minGap and length (set by start(); the aftermath and the road
+        # perception read them)
+        self.min_gap = np.full(n, MIN_GAP)
+        self.veh_length = np.full(n, 4.5)
 
     # ----------------------------------------------------------------- start / stop
     def sumo_args(self, gui: bool = False) -> list[str]:
@@ -229,12 +231,12 @@ class SumoBridge:
             "--keep-after-arrival", f"{self.dt}",
             # snapshots (cosim.snapshot, issue 18): exact floats and SUMO's random state
             "--save-state.precision", "17", "--save-state.rng", "true",
-            *self._extra,
+            *self.extra_args,
         ]
 
     def start(self, types: list[DriverType], workdir: str | Path, gui: bool = False) -> None:
         """Start SUMO with one IDM vType per driver (written to ``workdir/vtypes.add.xml``)."""
-        if self._use_traci:
+        if self.use_traci:
             import traci as api
         else:
             import libsumo as api
@@ -244,8 +246,8 @@ class SumoBridge:
         add.parent.mkdir(parents=True, exist_ok=True)
         add.write_text(vtypes_xml(types))
         for i, d in enumerate(types):
-            self._min_gap[i] = d.min_gap
-            self._length[i] = d.length
+            self.min_gap[i] = d.min_gap
+            self.veh_length[i] = d.length
         api.start([*self.sumo_args(gui), "--additional-files", str(add)])
         self._started = True
         self.v = api.vehicle
@@ -254,7 +256,7 @@ class SumoBridge:
         self._get_pos = self._fast("getLanePosition")
         self._get_speed = self._fast("getSpeed")
         self._get_leader = self._fast("getLeader")  # raw: ("", -1.0) when there is no leader
-        self._set_speed = self._fast("setSpeed")
+        self.raw_set_speed = self._fast("setSpeed")
         count = getattr(getattr(api, "_libsumo", None), "vehicle_getIDCount", None)
         self._id_count = count if count is not None else api.vehicle.getIDCount
         raw = getattr(getattr(api, "_libsumo", None), "lane_getLastStepVehicleIDs", None)
@@ -297,7 +299,7 @@ class SumoBridge:
         route = self._random_route(edge, self.lanes.ids[lane] if self.road is not None else None)
         rid = f"r_{vid}"
         self.api.route.add(rid, route)
-        self._routes[row] = route
+        self.routes[row] = route
         if self.road is not None:
             self.road.set_route(row, route)
         self.v.add(vid, rid, typeID=f"drv{row}" if self.types else "DEFAULT_VEHTYPE",
@@ -327,8 +329,8 @@ class SumoBridge:
         lengths = self.lanes.length[lanes]
         total = float(lengths.sum())
         spacing = total / self.n
-        min_len = float(self._length.max())
-        need = min_len + float(self._min_gap.max())
+        min_len = float(self.veh_length.max())
+        need = min_len + float(self.min_gap.max())
         if spacing < need:
             raise ValueError(
                 f"fleet.vehicles = {self.n} does not fit on {self.net_file.name}: "
@@ -387,7 +389,7 @@ class SumoBridge:
         order = on[np.lexsort((st.pos[on], rank))]
         rank = lane_rank[st.lane[order]]
         fronts = st.pos[order]
-        rears = fronts - self._length[order]
+        rears = fronts - self.veh_length[order]
         first = np.ones(order.size, bool)  # first vehicle of its lane
         first[1:] = rank[1:] != rank[:-1]
         last = np.ones(order.size, bool)
@@ -430,7 +432,7 @@ class SumoBridge:
                 continue
             order = on[np.argsort(st.pos[on])]
             fronts = st.pos[order]
-            rears = fronts - self._length[order]
+            rears = fronts - self.veh_length[order]
             lo = np.concatenate([[0.0], fronts])
             hi = np.concatenate([rears, [length]])
             behind = np.concatenate([[-1], order])
@@ -480,7 +482,8 @@ class SumoBridge:
             if self._near is None:
                 self._near = lane_neighbourhood(self.net_file, self.lane_index)
             st = self.state
-            which = _k.candidate_lanes(st.active, st.pending, st.lane, *self._near,
+            which = _k.candidate_lanes(st.active, st.pending, st.lane, st.pos, st.speed,
+                                       self._ts, self.lanes.length, *self._near,
                                        self._mark).tolist()
             all_ids, nonempty, counts, fronts = scan(which)
             if len(all_ids) < self._id_count():
@@ -550,8 +553,8 @@ class SumoBridge:
         st = self.state
         rows, lanes, counts, pos, speed, f_leader, f_gap, dt = self.read()
         _k.pull_update(rows, lanes, counts, pos, speed, not self.override, f_leader, f_gap,
-                       self.t, dt, self.lane_edge, self._index_in_edge, self._length,
-                       self._min_gap, st.pending, st.active, st.lane, st.last_lane_change,
+                       self.t, dt, self.lane_edge, self._index_in_edge, self.veh_length,
+                       self.min_gap, st.pending, st.active, st.lane, st.last_lane_change,
                        st.pos, st.speed, st.accel, self._prev_speed, st.leader, st.gap,
                        st.leader_speed)
         if self.need_pose:  # x, y, heading, curvature: only the radio uses them
@@ -563,7 +566,7 @@ class SumoBridge:
         (``state.lane``, as updated from the same readings) into :attr:`state`."""
         st = self.state
         L = self.lanes
-        _k.pose_into(rows, st.lane[rows], pos, self._length, L.key, L.px, L.py, L.seg_cos,
+        _k.pose_into(rows, st.lane[rows], pos, self.veh_length, L.key, L.px, L.py, L.seg_cos,
                      L.seg_sin, L.seg_heading, L.seg_curvature, L.shape_scale, st.x, st.y,
                      st.heading, st.curvature, self._seg_hint[0], self._seg_hint[1])
 
@@ -573,7 +576,7 @@ class SumoBridge:
         the push bookkeeping, all updated in place by the kernel."""
         st = self.state
         return {"lane_edge": self.lane_edge, "index_in_edge": self._index_in_edge,
-                "veh_length": self._length, "min_gap": self._min_gap, "pending": st.pending,
+                "veh_length": self.veh_length, "min_gap": self.min_gap, "pending": st.pending,
                 "active": st.active, "wrecked": st.wrecked, "lane": st.lane,
                 "last_lane_change": st.last_lane_change, "st_pos": st.pos, "st_speed": st.speed,
                 "st_accel": st.accel, "prev_speed": self._prev_speed, "leader": st.leader,
@@ -583,7 +586,7 @@ class SumoBridge:
     def send(self, rows: np.ndarray, speed: np.ndarray) -> None:
         """``setSpeed`` for ``rows`` (int64) with ``speed`` (m/s), as chosen by push_select."""
         ids = self.ids
-        list(map(self._set_speed, map(ids.__getitem__, rows.tolist()), speed.tolist()))
+        list(map(self.raw_set_speed, map(ids.__getitem__, rows.tolist()), speed.tolist()))
 
     def push(self, speed: np.ndarray, accel: np.ndarray | None = None) -> None:
         """Command the speed (m/s) of every active, overridden vehicle for the next step.
@@ -680,11 +683,11 @@ class SumoBridge:
                 st.lane[row] = -1
                 self.departed_rows.append(row)
         if self.t + 1e-9 >= self._next_route_check:
-            self._extend_routes()
+            self.extend_routes()
             self._next_route_check = self.t + self._route_check_every
         return out
 
-    def _extend_routes(self) -> None:
+    def extend_routes(self) -> None:
         """Keep every vehicle circulating: extend routes that are close to their end.
 
         SUMO keeps the edges already driven when a route is replaced (``setRoute`` is given the
@@ -705,12 +708,12 @@ class SumoBridge:
                 self.v.setRoute(vid, route)
             except self.api.TraCIException:
                 continue
-            self._routes[row] = route
+            self.routes[row] = route
             self.road.set_route(row, route)
             self.rerouted += 1
         for row in np.flatnonzero(self.state.active):
             vid = self.ids[row]
-            route = self._routes[row]
+            route = self.routes[row]
             try:
                 idx = get_idx(vid)
             except self.api.TraCIException:
@@ -722,7 +725,7 @@ class SumoBridge:
                 continue
             try:
                 self.v.setRoute(vid, route[idx:] + ext)
-                self._routes[row] = route + ext
+                self.routes[row] = route + ext
                 if self.road is not None:
                     self.road.set_route(row, route[idx:] + ext, extension=True)
             except self.api.TraCIException:
@@ -757,7 +760,7 @@ class SumoBridge:
             res = v.getLeader(i, self.lookahead)
             if res and res[0] in self.row_of:
                 lead.append(self.row_of[res[0]])
-                gap.append(res[1] + self._min_gap[r])
+                gap.append(res[1] + self.min_gap[r])
             else:
                 lead.append(-1)
                 gap.append(math.inf)
@@ -769,7 +772,7 @@ class SumoBridge:
     # ----------------------------------------------------------------- snapshots (issue 18)
     _snapshot_exclude = (
         # API handles and libsumo's raw bindings (re-bound by start(), unchanged by a restore)
-        "api", "v", "sim", "_get_pos", "_get_speed", "_get_leader", "_set_speed",
+        "api", "v", "sim", "_get_pos", "_get_speed", "_get_leader", "raw_set_speed",
         "_get_lane_ids", "_id_count",
         # static tables of the network (read once; nothing changes them)
         "lanes", "lane_index", "succ", "_lane_ids", "drive_lanes", "_near",

@@ -182,12 +182,13 @@ def lane_successor_edges(net_file: str | Path) -> dict[str, list[str]]:
 
 
 def lane_neighbourhood(net_file: str | Path, lane_index: dict[str, int]) -> tuple:
-    """CSR (start (L+1,), lanes) of the lanes a vehicle on lane l can be on one step later:
-    l and the other lanes of its edge (a lane change), and from those up to two lanes ahead
-    with the other lanes of their edges (through a junction: its internal lanes, then the lane
-    after them; a step covers at most 7 m at 70 m/s, and a junction lane is rarely that short
-    twice; SUMO moves a vehicle and then changes its lane, so a lane change may come on
-    arrival)."""
+    """Two CSR tables (start (L+1,), lanes) of the lanes a vehicle on lane l can be on one step
+    later: ``(near0, near)`` l and the other lanes of its edge (a lane change), and from those
+    up to two lanes ahead with the other lanes of their edges (through a junction: its internal
+    lanes, then the lane after them; a step covers at most 7 m at 70 m/s, and a junction lane
+    is rarely that short twice; SUMO moves a vehicle and then changes its lane, so a lane
+    change may come on arrival); ``(sib0, sib)`` l and the other lanes of its edge only (a
+    vehicle that cannot reach the end of its lane in the step)."""
     net = read_net(net_file, True)
     n = len(lane_index)
     succ: list[set[int]] = [set() for _ in range(n)]
@@ -209,11 +210,14 @@ def lane_neighbourhood(net_file: str | Path, lane_index: dict[str, int]) -> tupl
         nxt = set().union(*(succ[x] for x in lanes)) if lanes else set()
         return nxt | (set().union(*(sib[x] for x in nxt)) if nxt else set())
 
-    start, lanes = [0], []
+    start, lanes, sib_start, sib_lanes = [0], [], [0], []
     for q in range(n):
         s0 = sib[q] | {q}
         s1 = ahead(s0)
         near = sorted(s0 | s1 | ahead(s1))
         lanes += near
         start.append(len(lanes))
-    return np.asarray(start, np.int64), np.asarray(lanes, np.int64)
+        sib_lanes += sorted(s0)
+        sib_start.append(len(sib_lanes))
+    return (np.asarray(start, np.int64), np.asarray(lanes, np.int64),
+            np.asarray(sib_start, np.int64), np.asarray(sib_lanes, np.int64))

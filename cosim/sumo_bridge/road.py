@@ -286,7 +286,7 @@ class RoadPerception:
         self._get_state = None
         self._end_since = np.full(n, np.inf)  # s, since when a row stands at its lane end
         bridge.road = self
-        for row, edges in bridge._routes.items():
+        for row, edges in bridge.routes.items():
             self.set_route(row, edges)
 
     def set_route(self, row: int, edges: list[str], extension: bool = False) -> None:
@@ -350,7 +350,7 @@ class RoadPerception:
         st = self.bridge.state
         self.read_signals()
         _r.road_step(t, st.active, st.wrecked, st.lane, st.pos, speed, accel, st.gap, st.leader_speed,
-                     st.leader, self.bridge._length, *self.kernel_args())
+                     st.leader, self.bridge.veh_length, *self.kernel_args())
         return self.gap, self.leader_speed, self.present
 
     def stuck_rows(self, st, wait: float = 10.0) -> np.ndarray:

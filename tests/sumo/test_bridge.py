@@ -70,9 +70,9 @@ def test_routes_are_extended_once_per_need_and_match_sumo(ring_net, bridge_facto
     assert len(b.v.getIDList()) == 6  # nobody reached the end of its route
     for r, vid in enumerate(ids):
         # cosim's copy is SUMO's whole route (SUMO keeps the driven edges) ...
-        assert list(b.v.getRoute(vid)) == b._routes[r]
+        assert list(b.v.getRoute(vid)) == b.routes[r]
         # ... so a route is extended only when it is close to its end
-        assert len(b._routes[r]) - b.v.getRouteIndex(vid) > 1
+        assert len(b.routes[r]) - b.v.getRouteIndex(vid) > 1
     # each vehicle drove 12-13 edges of 500 m: one extension of 7 edges each (or two), not one
     # every 10 s once close to the end (the old bug: ~30 each, and SUMO slowing down)
     assert 6 <= extensions - 6 <= 6 * 2

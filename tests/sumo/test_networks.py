@@ -94,7 +94,7 @@ def test_odometer_matches_sumo_on_a_dead_end_network(mode, tmp_path):
     sc = scenario("motorway_ramp", mode, duration=60.0, vehicles=80)
     eng = Engine(sc)
     trip = tmp_path / "tripinfo.xml"
-    eng.bridge._extra += ["--tripinfo-output", str(trip),
+    eng.bridge.extra_args += ["--tripinfo-output", str(trip),
                           "--tripinfo-output.write-unfinished", "true"]
     res = eng.run()
     sumo_m, arrived = tripinfo_distance(trip, 80)
@@ -116,7 +116,7 @@ def test_cfm_reads_seconds_apart_do_not_take_departed_vehicles_back(tmp_path):
                   **{"output.headway_every": 5.0})
     eng = Engine(sc)
     trip = tmp_path / "tripinfo.xml"
-    eng.bridge._extra += ["--tripinfo-output", str(trip),
+    eng.bridge.extra_args += ["--tripinfo-output", str(trip),
                           "--tripinfo-output.write-unfinished", "true"]
     res = eng.run()
     trips = list(ET.parse(trip).getroot().iter("tripinfo"))
