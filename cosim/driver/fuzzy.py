@@ -191,6 +191,18 @@ class ArrayFuzzy:
         self._fp = np.concatenate(us)
         self.offset = self._OFFSET * np.asarray(cls, dtype=float)
 
+    @property
+    def curves(self) -> tuple[np.ndarray, np.ndarray]:
+        """The concatenated control curves of the three classes, (xp, fp), each (3 * resolution,).
+
+        Class k's curve (:func:`control_curve`) sits at abscissae ``e + 3 k`` (``e`` in [-1, 1]),
+        so ``np.interp(clip(e, -1, 1) + offset, xp, fp)`` is the pedal rate of a vehicle whose
+        ``offset`` is 3 times its class code (this is what :meth:`__call__` computes, and the table
+        the compiled driver kernel is built from). The arrays themselves, not copies: do not
+        modify them.
+        """
+        return self._xp, self._fp
+
     def __call__(self, e: np.ndarray, out: np.ndarray | None = None) -> np.ndarray:
         """Normalised pedal rate, (n,), for the normalised error ``e`` (n,), clipped to [-1, 1]."""
         z = np.minimum(e, 1.0, out=out)

@@ -258,7 +258,7 @@ class DriverModel(_DriverBase):
         fis = ArrayFuzzy(self.cls, params)
         gv, gg = self.gain_v, self.gain
         self._table = np.ascontiguousarray(np.concatenate(
-            [K.curve_table(fis._xp, fis._fp), K.curve_table(gv, gg)], axis=1))
+            [K.curve_table(*fis.curves), K.curve_table(gv, gg)], axis=1))
         f[K.F_OFFSET] = fis.offset
         res = int(params.fuzzy_resolution)
         if self._table.shape[1] != 3 * res + gv.size:

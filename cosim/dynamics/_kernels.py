@@ -201,7 +201,7 @@ def step_kernel(speed, accel, gear, rpm, pedal, h, substeps, road, gtab, ttab, b
 
 
 def pack_tables(t) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """(gtab, ttab, coef) for :func:`step_kernel` from a ``VehicleParams._tables`` namespace."""
+    """(gtab, ttab, coef) for :func:`step_kernel` from a ``VehicleParams.tables`` namespace."""
     grid = np.asarray(t.grid, dtype=np.float64)
     drag = np.asarray(t.drag_tab, dtype=np.float64)
     span = np.asarray(t.span_tab, dtype=np.float64)

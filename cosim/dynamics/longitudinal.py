@@ -131,7 +131,7 @@ def _grade_terms(params: VehicleParams, grade):
     if np.ndim(grade) == 0:
         grade = float(grade)
         if grade == 0.0:
-            return params._tables.level
+            return params.tables.level
         cos = 1.0 / math.sqrt(1.0 + grade * grade)
     else:
         grade = np.asarray(grade, dtype=float)
@@ -213,7 +213,7 @@ def step_reference(
         substeps = max(1, math.ceil(dt / params.max_substep - 1e-9))
     elif substeps < 1:
         raise ValueError(f"substeps = {substeps!r} is invalid: must be an integer >= 1")
-    t = params._tables
+    t = params.tables
     h = dt / substeps
     thr, brake, lines = _pedal_terms(pedal, t)
     up, down, floor = lines
@@ -260,8 +260,9 @@ _I64 = np.dtype(np.int64)
 
 
 def _kernel_tables(params: VehicleParams) -> SimpleNamespace:
-    """The packed tables of the compiled kernel, built once per params and kept in ``_tables``."""
-    t = params._tables
+    """The packed tables of the compiled kernel, built once per params and kept in
+    ``params.tables.kernel``."""
+    t = params.tables
     gtab, ttab, btab, coef = pack_tables(t)
     res0, lo, hi = t.level
     kt = SimpleNamespace(
@@ -290,7 +291,7 @@ def _checked_tables(params: VehicleParams, dt: float) -> SimpleNamespace:
     if not dt > 0:
         raise ValueError(f"dt = {dt!r} is invalid: must be > 0 s")
     try:
-        return params._tables.kernel
+        return params.tables.kernel
     except AttributeError:
         return _kernel_tables(params)
 
@@ -413,7 +414,7 @@ def init_state(n: int, speed, params: VehicleParams, pedal: float = 0.0) -> Dyna
     speed = np.broadcast_to(np.asarray(speed, dtype=float), (n,)).copy()
     if np.any(~(speed >= 0)):
         raise ValueError(f"speed = {speed!r} is invalid: must be >= 0 m/s (and not NaN)")
-    t = params._tables
+    t = params.tables
     _, _, (_, down, floor) = _pedal_terms(np.full(n, float(pedal)), t)
     wheel_rpm = speed[:, None] * t.krpm[None, 1:]  # (n, gears), decreasing along the gears
     gear = np.maximum((wheel_rpm >= down[:, None]).sum(axis=1), 1).astype(np.int64)
@@ -465,7 +466,7 @@ def acceleration(speed, gear, pedal, params: VehicleParams, grade=0.0) -> np.nda
     speed = speed.ravel()
     gear = gear.ravel()
     pedal = pedal.ravel()
-    t = params._tables
+    t = params.tables
     thr, brake, lines = _pedal_terms(pedal, t)
     res0, lo, hi = _grade_terms(params, grade)
     n = speed.shape[0]
@@ -481,7 +482,7 @@ def max_acceleration(params: VehicleParams) -> float:
     The maximum over speeds from 0 to the redline speed of each gear and over the gears
     (usually first gear at launch, where traction limits it).
     """
-    t = params._tables
+    t = params.tables
     speeds, gears = [], []
     for g in range(1, t.top + 1):
         vg = np.linspace(0.0, params.redline_rpm / t.krpm[g], 200)

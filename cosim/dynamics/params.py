@@ -7,9 +7,9 @@ front-wheel-drive mid-size car of about 1500 kg with a 2.0 L naturally aspirated
 each constant says where its value comes from.
 
 The fleet shares one :class:`VehicleParams`. Lookup tables derived from the fields (per-gear
-ratios, the torque table, the shift lines) are computed once in ``__post_init__`` and kept in the
-private attribute ``_tables``; they are not dataclass fields, so equality, hashing, ``repr`` and
-TOML round trips ignore them.
+ratios, the torque table, the shift lines) are computed once in ``__post_init__`` and read through
+the property :attr:`VehicleParams.tables`; they are not dataclass fields, so equality, hashing,
+``repr`` and TOML round trips ignore them.
 """
 
 from __future__ import annotations
@@ -164,6 +164,33 @@ class VehicleParams:
         check_range("driven_axle_load", self.driven_axle_load, 0.0, 1.0, lo_open=True)
         check_range("max_substep", self.max_substep, 1e-4, 10.0)
         object.__setattr__(self, "_tables", _derive_tables(self))
+
+    @property
+    def tables(self) -> SimpleNamespace:
+        """The lookup tables derived from the fields, computed once in ``__post_init__``.
+
+        The same namespace on every call (no copy, no allocation: the dynamics step reads it
+        each step), shared by every user of these params; its arrays must not be modified.
+        Per-gear tables have gear g at index g (index 0 repeats first gear):
+
+        - ``krpm`` (gears + 1,): engine rpm per m/s of speed;
+        - ``gear_tab`` (2, gears + 1): ``krpm`` and wheel force per engine torque per mass,
+          1/(kg m);
+        - ``grid``, ``drag_tab``, ``span_tab``: the engine-speed grid (rpm, with the fuel-cut
+          point 1 % above the redline), the closed-throttle torque and the full-load minus
+          closed-throttle torque on it, N*m;
+        - ``inv_delta``: 1 / ``rotating_mass_factor``; ``brake_accel``: full-brake deceleration
+          from the brake torque, m/s^2; ``aero_accel``: drag per mass and v^2, 1/m;
+        - ``line_offset``, ``line_slope`` (3, 1): upshift line, downshift line and engine-speed
+          floor, rpm, as offset + slope * throttle;
+        - ``level``: (rolling resistance, lower and upper tyre-force limit) per mass on a level
+          road, m/s^2;
+        - constants ``zero``, ``one``, ``minus_one`` and the gear bounds ``first``, ``top``
+          (0-d arrays, which numpy ufuncs take faster than Python floats);
+        - ``kernel``: the packed tables of the compiled step, added on first use by
+          :mod:`cosim.dynamics.longitudinal` (absent before).
+        """
+        return self._tables
 
     @property
     def idle_rpm(self) -> float:

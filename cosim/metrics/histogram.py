@@ -103,11 +103,27 @@ class ClassHistogram:
         if (other.lo, other.hi, other.width, other.classes) != (
                 self.lo, self.hi, self.width, self.classes):
             raise ValueError("cannot merge histograms with different bins or classes")
-        self._c += other._c
+        self._c += other.table
         return self
 
     # ---------------------------------------------------------------- reading
-    def _row(self, cls) -> np.ndarray:
+    @property
+    def table(self) -> np.ndarray:
+        """The counts of every class, (n_classes, nbins + 2) int64: row k is class ``classes[k]``,
+        column 0 its underflow, columns 1..nbins its bins, column nbins + 1 its overflow.
+
+        The histogram's own array, not a copy (no allocation): :meth:`add` and a caller's
+        compiled kernel (:class:`cosim.metrics.smoothness.Smoothness`) count into it in place.
+        """
+        return self._c
+
+    def row(self, cls) -> np.ndarray:
+        """(nbins + 2,) int64 counts of class ``cls`` (code, name, or 'all'): underflow, the
+        bins, overflow (a row of :attr:`table`).
+
+        A class's row is a view of :attr:`table` (no copy: do not modify it); 'all' is a new
+        array, the sum over the classes.
+        """
         if isinstance(cls, str):
             if cls == "all":
                 return self._c.sum(axis=0)
@@ -128,21 +144,21 @@ class ClassHistogram:
 
     def counts(self, cls) -> np.ndarray:
         """(nbins,) int counts of class ``cls`` (code, name, or 'all'), in-range bins only."""
-        return self._row(cls)[1:-1].copy()
+        return self.row(cls)[1:-1].copy()
 
     def total(self, cls) -> int:
         """Number of (non-NaN) samples of ``cls`` including under- and overflow."""
-        return int(self._row(cls).sum())
+        return int(self.row(cls).sum())
 
     def underflow(self, cls) -> int:
-        return int(self._row(cls)[0])
+        return int(self.row(cls)[0])
 
     def overflow(self, cls) -> int:
-        return int(self._row(cls)[-1])
+        return int(self.row(cls)[-1])
 
     def density(self, cls) -> np.ndarray:
         """(nbins,) count density (1/unit): counts / (total * width); NaN without samples."""
-        row = self._row(cls)
+        row = self.row(cls)
         tot = row.sum()
         if tot == 0:
             return np.full(self.nbins, np.nan)
@@ -150,7 +166,7 @@ class ClassHistogram:
 
     def quantile(self, q: float, cls) -> float:
         """The q-quantile of class ``cls`` from the histogram (NaN without samples)."""
-        row = self._row(cls).astype(float)
+        row = self.row(cls).astype(float)
         tot = row.sum()
         if tot == 0:
             return float("nan")
@@ -192,16 +208,17 @@ class ClassHistogram:
             if counts.shape != (h.nbins,):
                 raise ValueError(f"counts of class {c!r} have {counts.size} bins, expected "
                                  f"{h.nbins}")
-            h._c[k, 1:-1] = counts
-            h._c[k, 0] = int(d["underflow"][c])
-            h._c[k, -1] = int(d["overflow"][c])
+            row = h.table[k]
+            row[1:-1] = counts
+            row[0] = int(d["underflow"][c])
+            row[-1] = int(d["overflow"][c])
         return h
 
     def __eq__(self, other: object) -> bool:
         return (isinstance(other, ClassHistogram)
                 and (self.lo, self.hi, self.width, self.classes)
                 == (other.lo, other.hi, other.width, other.classes)
-                and np.array_equal(self._c, other._c))
+                and np.array_equal(self._c, other.table))
 
     __hash__ = None  # mutable
 

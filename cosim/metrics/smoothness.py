@@ -85,8 +85,8 @@ class Smoothness:
         acc_h = self.accel
         jerk_h = self.jerk
         if _k.smoothness_add_kernel(
-                accel, on, cls, self.prev, self.dt, acc_h._c, acc_h.lo, acc_h.width,
-                jerk_h._c, jerk_h.lo, jerk_h.width, self._blk_a2, self._blk_j2, self.n_a,
+                accel, on, cls, self.prev, self.dt, acc_h.table, acc_h.lo, acc_h.width,
+                jerk_h.table, jerk_h.lo, jerk_h.width, self._blk_a2, self._blk_j2, self.n_a,
                 self.n_j) < 0:
             raise ValueError(f"class codes must be in 0..{len(CLASSES) - 1}")
         self._k += 1
@@ -165,7 +165,7 @@ def _q(h: ClassHistogram, q: float, cls: str) -> float | None:
 
 def _share_above(h: ClassHistogram, x: float, cls: str) -> float | None:
     """Share of samples with a value >= x (x on a bin edge), overflow included."""
-    row = h._row(cls).astype(float)
+    row = h.row(cls).astype(float)
     tot = row.sum()
     if tot == 0:
         return None

@@ -65,6 +65,21 @@ def test_mixed_classes_use_their_own_curves():
         np.testing.assert_allclose(out[cls == k], np.interp(e[cls == k], x, u), atol=1e-15)
 
 
+def test_curves_are_the_three_class_curves_concatenated_without_copy():
+    params = DriverParams()
+    fis = ArrayFuzzy(np.array([0, 1, 2]), params)
+    xp, fp = fis.curves
+    assert fis.curves[0] is xp and fis.curves[1] is fp  # the same arrays, no copy
+    res = params.fuzzy_resolution
+    assert xp.shape == fp.shape == (3 * res,)
+    for k in range(3):
+        x, u = control_curve(k, params)
+        np.testing.assert_array_equal(xp[k * res:(k + 1) * res], x + 3.0 * k)
+        np.testing.assert_array_equal(fp[k * res:(k + 1) * res], u)
+    e = np.array([-0.3, 0.2, 0.9])
+    np.testing.assert_array_equal(fis(e.copy()), np.interp(e + fis.offset, xp, fp))
+
+
 @pytest.mark.parametrize("cls", [0, 1, 2])
 def test_curve_monotone_odd_and_bounded(cls):
     x, u = control_curve(cls)

@@ -37,7 +37,7 @@ def random_state(rng, n, p):
     # some rows exactly at a gear's redline speed and at shift-line speeds
     k = max(1, n // 10)
     g = s.gear[:k]
-    s.speed[:k] = p.redline_rpm / p._tables.krpm[g]
+    s.speed[:k] = p.redline_rpm / p.tables.krpm[g]
     return s
 
 
@@ -124,7 +124,7 @@ def test_non_finite_inputs_propagate_like_numpy():
 def test_interpolation_is_np_interp(p):
     kt = _kernel_tables(p)
     grid = kt.ttab[0]
-    t = p._tables
+    t = p.tables
     width = 1.0 / kt.coef[10]
     edges = grid[0] + np.arange(len(kt.btab)) * width
     x = np.concatenate([grid, np.nextafter(grid, -np.inf), np.nextafter(grid, np.inf), edges,

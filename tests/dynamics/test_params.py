@@ -1,5 +1,6 @@
 import dataclasses
 
+import numpy as np
 import pytest
 
 from cosim.config import ConfigError, from_dict, to_dict
@@ -22,7 +23,17 @@ def test_frozen_and_hashable():
         p.mass = 1.0  # type: ignore[misc]
     assert p == VehicleParams()
     assert hash(p) == hash(VehicleParams())
-    assert "_tables" not in {f.name for f in dataclasses.fields(p)}
+    assert not {"_tables", "tables"} & {f.name for f in dataclasses.fields(p)}
+
+
+def test_tables_are_derived_once_and_shared():
+    p = VehicleParams()
+    t = p.tables
+    assert p.tables is t and p.tables.krpm is t.krpm  # the same namespace, no copy
+    assert t.krpm.shape == (p.n_gears + 1,) and t.krpm[0] == t.krpm[1]
+    np.testing.assert_array_equal(t.gear_tab[0], t.krpm)
+    assert int(t.top) == p.n_gears
+    assert VehicleParams().tables is not t  # one per params object
 
 
 def test_toml_round_trip():

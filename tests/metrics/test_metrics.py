@@ -109,6 +109,25 @@ def test_histogram_names_roundtrip_merge_and_errors():
     assert np.isnan(HeadwayHistogram().median("normal"))
 
 
+def test_histogram_table_and_row_are_the_counts_without_copy():
+    h = HeadwayHistogram()
+    h.add(np.array([-1.0, 0.01, 0.01, 3.0, 50.0, nan]), np.array([0, 0, 1, 1, 2, 2]))
+    t = h.table
+    assert t is h.table  # the histogram's own array, every time
+    assert t.shape == (len(CLASSES), h.nbins + 2) and t.dtype == np.int64
+    for k, name in enumerate(CLASSES):
+        r = h.row(name)
+        assert np.shares_memory(r, t) and np.array_equal(r, t[k])
+        np.testing.assert_array_equal(r[1:-1], h.counts(k))
+        assert (r[0], r[-1], r.sum()) == (h.underflow(k), h.overflow(k), h.total(k))
+    np.testing.assert_array_equal(h.row("all"), t.sum(axis=0))
+    assert t[0, 0] == 1 and t[2, -1] == 1 and t[0, 1] == 1 and t[1, 1] == 1
+    h.add(np.array([0.01]), np.array([1]))  # counted into the same array
+    assert t[1, 1] == 2
+    with pytest.raises(ValueError, match="unknown class"):
+        h.row("reckless")
+
+
 # ------------------------------------------------------------------------------------------
 # warning log
 
