@@ -22,7 +22,6 @@ bumper-to-bumper gap; lane position stays the front bumper's, as in SUMO.
 from __future__ import annotations
 
 import contextlib
-import math
 import os
 from dataclasses import dataclass
 from pathlib import Path
@@ -418,30 +417,6 @@ class SumoBridge:
         return [(int(g_lane[i]), float(g_lo[i]), float(g_hi[i]), int(g_behind[i]),
                  int(g_ahead[i])) for i in keep]
 
-    def free_gaps_reference(self) -> list[tuple[int, float, float, float, float]]:
-        """The per-lane loop :meth:`free_gaps` replaces (the tests compare the two); empty
-        lanes have NaN neighbours here, -1 there."""
-        st = self.state
-        act = np.flatnonzero((st.active | st.pending) & (st.lane >= 0))
-        out = []
-        for lane in self.drive_lanes:
-            on = act[st.lane[act] == lane]
-            length = float(self.lanes.length[lane])
-            if on.size == 0:
-                out.append((int(lane), 0.0, length, np.nan, np.nan))
-                continue
-            order = on[np.argsort(st.pos[on])]
-            fronts = st.pos[order]
-            rears = fronts - self.veh_length[order]
-            lo = np.concatenate([[0.0], fronts])
-            hi = np.concatenate([rears, [length]])
-            behind = np.concatenate([[-1], order])
-            ahead = np.concatenate([order, [-1]])
-            for k in range(lo.size):
-                out.append((int(lane), float(lo[k]), float(hi[k]), int(behind[k]), int(ahead[k])))
-        out.sort(key=lambda g: g[2] - g[1], reverse=True)
-        return out
-
     # ----------------------------------------------------------------- per step
     def _fast(self, name: str):
         """libsumo's raw C++ binding of ``vehicle.<name>`` (skips a Python wrapper per call)."""
@@ -742,33 +717,6 @@ class SumoBridge:
         return st.odometer
 
     # ----------------------------------------------------------------- checks
-    def getters_snapshot(self) -> dict[str, np.ndarray]:
-        """SUMO's own per-vehicle getters for every active row (tests compare pull() with this)."""
-        rows = np.flatnonzero(self.state.active)
-        v = self.v
-        out = {"rows": rows}
-        ids = [self.ids[r] for r in rows]
-        out["pos"] = np.array([v.getLanePosition(i) for i in ids])
-        out["speed"] = np.array([v.getSpeed(i) for i in ids])
-        out["accel"] = np.array([v.getAcceleration(i) for i in ids])
-        xy = np.array([v.getPosition(i) for i in ids])
-        out["x"], out["y"] = xy[:, 0], xy[:, 1]
-        out["heading"] = np.array([sumo_angle_to_heading(v.getAngle(i)) for i in ids])
-        out["lane"] = np.array([self.lane_index[v.getLaneID(i)] for i in ids])
-        lead, gap = [], []
-        for r, i in zip(rows, ids):
-            res = v.getLeader(i, self.lookahead)
-            if res and res[0] in self.row_of:
-                lead.append(self.row_of[res[0]])
-                gap.append(res[1] + self.min_gap[r])
-            else:
-                lead.append(-1)
-                gap.append(math.inf)
-        out["leader"] = np.array(lead)
-        out["gap"] = np.array(gap)
-        out["length"] = np.array([v.getLength(i) for i in ids])
-        return out
-
     # ----------------------------------------------------------------- snapshots (issue 18)
     _snapshot_exclude = (
         # API handles and libsumo's raw bindings (re-bound by start(), unchanged by a restore)

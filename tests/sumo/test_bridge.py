@@ -1,18 +1,73 @@
 """The bulk bridge on the real SUMO (libsumo): state, collisions and their aftermath."""
 
+import math
 import subprocess
 
 import numpy as np
 import pytest
 
 from cosim.sumo_bridge import Aftermath, DriverType, SumoBridge
-from cosim.sumo_bridge.bridge import sumo_tool
+from cosim.sumo_bridge.bridge import sumo_angle_to_heading, sumo_tool
 
 pytestmark = pytest.mark.sumo
 
 
 def types(n, length=4.5):
     return [DriverType(1.5, 2.0, 1.5, 2.0, 4.0, 1.0, length, 1.8) for _ in range(n)]
+
+
+def getters_snapshot(b) -> dict[str, np.ndarray]:
+    """SUMO's own per-vehicle getters for every active row of bridge ``b`` (pull() is compared
+    with it)."""
+    rows = np.flatnonzero(b.state.active)
+    v = b.v
+    out = {"rows": rows}
+    ids = [b.ids[r] for r in rows]
+    out["pos"] = np.array([v.getLanePosition(i) for i in ids])
+    out["speed"] = np.array([v.getSpeed(i) for i in ids])
+    out["accel"] = np.array([v.getAcceleration(i) for i in ids])
+    xy = np.array([v.getPosition(i) for i in ids])
+    out["x"], out["y"] = xy[:, 0], xy[:, 1]
+    out["heading"] = np.array([sumo_angle_to_heading(v.getAngle(i)) for i in ids])
+    out["lane"] = np.array([b.lane_index[v.getLaneID(i)] for i in ids])
+    lead, gap = [], []
+    for r, i in zip(rows, ids):
+        res = v.getLeader(i, b.lookahead)
+        if res and res[0] in b.row_of:
+            lead.append(b.row_of[res[0]])
+            gap.append(res[1] + b.min_gap[r])
+        else:
+            lead.append(-1)
+            gap.append(math.inf)
+    out["leader"] = np.array(lead)
+    out["gap"] = np.array(gap)
+    out["length"] = np.array([v.getLength(i) for i in ids])
+    return out
+
+
+def free_gaps_reference(b) -> list[tuple[int, float, float, float, float]]:
+    """The per-lane loop ``b.free_gaps`` replaces (compared below); empty
+    lanes have NaN neighbours here, -1 there."""
+    st = b.state
+    act = np.flatnonzero((st.active | st.pending) & (st.lane >= 0))
+    out = []
+    for lane in b.drive_lanes:
+        on = act[st.lane[act] == lane]
+        length = float(b.lanes.length[lane])
+        if on.size == 0:
+            out.append((int(lane), 0.0, length, np.nan, np.nan))
+            continue
+        order = on[np.argsort(st.pos[on])]
+        fronts = st.pos[order]
+        rears = fronts - b.veh_length[order]
+        lo = np.concatenate([[0.0], fronts])
+        hi = np.concatenate([rears, [length]])
+        behind = np.concatenate([[-1], order])
+        ahead = np.concatenate([order, [-1]])
+        for k in range(lo.size):
+            out.append((int(lane), float(lo[k]), float(hi[k]), int(behind[k]), int(ahead[k])))
+    out.sort(key=lambda g: g[2] - g[1], reverse=True)
+    return out
 
 
 @pytest.fixture
@@ -38,7 +93,7 @@ def test_bulk_state_equals_sumo_getters(ring_net, bridge_factory):
         st = b.pull()
         if step % 30 != 29:
             continue
-        ref = b.getters_snapshot()
+        ref = getters_snapshot(b)
         rows = ref["rows"]
         assert rows.size == 60
         np.testing.assert_allclose(st.pos[rows], ref["pos"], atol=1e-9)
@@ -191,7 +246,7 @@ def test_free_gaps_equals_the_per_lane_reference_during_crashes():
     def checked(min_size=-np.inf):
         got = orig()
         ref = [(lane, lo, hi, -1 if bh != bh else int(bh), -1 if ah != ah else int(ah))
-               for lane, lo, hi, bh, ah in b.free_gaps_reference()]
+               for lane, lo, hi, bh, ah in free_gaps_reference(b)]
         assert got == ref
         assert orig(60.0) == [g for g in got if g[2] - g[1] >= 60.0]
         seen.append(any(g[2] < g[1] for g in got))  # overlaps (negative sizes) included
