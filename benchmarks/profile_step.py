@@ -67,7 +67,10 @@ def main() -> None:
         wrap(eng.driver, "step", "driver.step")
         wrap(eng, "_dyn_step", "dynamics.step")
         wrap(eng, "_dil_step", "fused dil_step kernel")
-    wrap(eng, "_observe", "observe (stats, radio truth, FCW)")
+        wrap(eng.driver, "prepare", "driver.prepare")
+        if eng.road is not None:
+            wrap(eng.road, "read_signals", "road.read_signals")
+    wrap(eng, "observe", "observe (stats, radio truth, FCW)")
     if eng.radio is not None:
         wrap(eng.radio, "_batch", "radio batch (in env.step)")
         wrap(eng.radio, "set_truth_curvature", "radio.set_truth_curvature")

@@ -342,3 +342,147 @@ def road_step(t, active, wrecked, lane, pos, speed, accel, gap, leader_speed, le
             out_gap[i] = obs
             out_vl[i] = 0.0
             present[i] = True
+
+
+@njit(cache=True, inline="always")
+def _near_occupied(k, conf0, conf, link_occ):
+    for z in range(conf0[k], conf0[k + 1]):  # noqa: SIM110 (numba: no generator in any())
+        if link_occ[conf[z]]:
+            return True
+    return False
+
+
+@njit(cache=True)
+def front_leaders(rows, lanes, counts, pos, veh_length, min_gap, lane_length, lane_internal,
+                  lane_edge, route, rlen, ri_idx, lane_link0, link_to_lane, link_to_edge,
+                  link_via0, link_via, int_link, conf0, conf, lane_in0, lane_in, lookahead,
+                  first, link_occ, f_leader, f_gap, ask):
+    """The leader of each lane's front-most vehicle, computed from one read's lane lists
+    (``rows``/``pos`` lane by lane, back to front; ``lanes``, ``counts`` the occupied lanes):
+    the rear-most vehicle on the lanes of its route ahead, junction lanes included, gap from
+    its front + minGap to that vehicle's back, as SUMO's ``vehicle.getLeader`` reports it.
+
+    The walk follows SUMO's (``MSLane::getLeaderOnConsecutive``, measured against it on six
+    networks): lanes are searched while the distance to their start is within ``lookahead``
+    (m), then only the junction lanes of the next link; the route's end ends it. The fronts it
+    cannot answer as getLeader would go to ``ask`` (indices of ``lanes``; returns how many),
+    to be asked of SUMO: while a vehicle is on (or its back still in) a link near one on the
+    walk (``conf``: its foes, links from or into the same edges: getLeader reports such
+    vehicles when they are ahead of the conflict), where the lane has no single link to the
+    route's next edge (SUMO's best-lane continuation decides), off its known route. Where
+    SUMO stops at a closed link (red, or a foe it must yield to), this walk goes on: the
+    driver sees a car beyond a red light (the road perception's stop line binds first).
+
+    ``first`` (L,) int64 all -1 and ``link_occ`` (K,) bool all False on entry, and again on
+    return (scratch). ``f_leader``/``f_gap`` get -1 / -1.0 where there is none.
+    """
+    nb = lanes.size
+    start = 0
+    unknown = False  # a vehicle on a junction lane of no known link: ask for every front
+    for b in range(nb):
+        L = lanes[b]
+        first[L] = start
+        for q in range(start, start + counts[b]):
+            if lane_internal[L]:
+                k = int_link[L]
+                if k >= 0:
+                    link_occ[k] = True
+                else:
+                    unknown = True
+            elif pos[q] - veh_length[rows[q]] < 0.0:  # its back is still in the junction
+                for z in range(lane_in0[L], lane_in0[L + 1]):
+                    link_occ[lane_in[z]] = True
+        start += counts[b]
+    n_ask = 0
+    end = 0
+    for b in range(nb):
+        end += counts[b]
+        f = rows[end - 1]
+        A = lanes[b]
+        lead = -1
+        gap = -1.0
+        ok = not unknown
+        mg = min_gap[f]
+        seen = lane_length[A] - pos[end - 1]
+        m = rlen[f]
+        cur = A
+        j = -1
+        if ok and lane_internal[A]:
+            k = int_link[A]
+            if k < 0 or _near_occupied(k, conf0, conf, link_occ):
+                ok = False
+            else:
+                after = False  # the link's junction lanes after A
+                for z in range(link_via0[k], link_via0[k + 1]):
+                    ln = link_via[z]
+                    if after and lead < 0:
+                        if first[ln] >= 0:
+                            q = first[ln]
+                            lead = rows[q]
+                            gap = seen + (pos[q] - veh_length[lead]) - mg
+                        else:
+                            seen += lane_length[ln]
+                    if ln == A:
+                        after = True
+                cur = link_to_lane[k]
+                if lead < 0 and first[cur] >= 0:
+                    q = first[cur]
+                    lead = rows[q]
+                    gap = seen + (pos[q] - veh_length[lead]) - mg
+                seen += lane_length[cur]
+        if ok and lead < 0:
+            e = lane_edge[cur]
+            for z in range(ri_idx[f], m):
+                if route[f, z] == e:
+                    j = z
+                    break
+            if j < 0:
+                ok = False
+        if ok and lead < 0 and j >= 0:
+            while True:
+                beyond = seen > lookahead
+                if j + 1 >= m:
+                    break  # the route ends: nothing ahead
+                k = -1
+                n_k = 0
+                for z in range(lane_link0[cur], lane_link0[cur + 1]):
+                    if link_to_edge[z] == route[f, j + 1]:
+                        k = z
+                        n_k += 1
+                if n_k != 1 or _near_occupied(k, conf0, conf, link_occ):
+                    ok = False
+                    break
+                for z in range(link_via0[k], link_via0[k + 1]):
+                    ln = link_via[z]
+                    if first[ln] >= 0:
+                        q = first[ln]
+                        lead = rows[q]
+                        gap = seen + (pos[q] - veh_length[lead]) - mg
+                        break
+                    seen += lane_length[ln]
+                if lead >= 0:
+                    break
+                nl = link_to_lane[k]
+                if first[nl] >= 0:
+                    q = first[nl]
+                    back = pos[q] - veh_length[rows[q]]
+                    if not beyond or (back < 0.0 and link_via0[k + 1] > link_via0[k]):
+                        lead = rows[q]
+                        gap = seen + back - mg
+                        break
+                if beyond:
+                    break
+                seen += lane_length[nl]
+                cur = nl
+                j += 1
+        if ok:
+            f_leader[b] = lead
+            f_gap[b] = gap if lead >= 0 else -1.0
+        else:
+            ask[n_ask] = b
+            n_ask += 1
+    for b in range(nb):
+        first[lanes[b]] = -1
+    for k in range(link_occ.size):
+        link_occ[k] = False
+    return n_ask

@@ -24,6 +24,7 @@ from __future__ import annotations
 import contextlib
 import os
 from dataclasses import dataclass
+from itertools import chain, compress
 from pathlib import Path
 
 import numpy as np
@@ -157,6 +158,7 @@ class SumoBridge:
         self._lane_succ: dict[str, list[str]] | None = None  # read when the road needs it
         self.state = FleetState(n)
         self.t = 0.0
+        self.state_epoch = 0  # +1 at every start and loaded state (caches of SUMO's state)
         self.ids: list[str | None] = [None] * n  # SUMO id of each row's current vehicle
         self.row_of: dict[str, int] = {}
         self.generation = np.zeros(n, dtype=np.int64)
@@ -174,6 +176,7 @@ class SumoBridge:
         if self.drive_lanes.size == 0:
             raise ValueError(f"{self.net_file}: no lane allows passenger cars")
         self._lane_ids = list(self.lanes.ids)
+        self._every_lane = np.arange(len(self._lane_ids), dtype=np.int64)
         # dil (read every step), many lanes per vehicle (city grids and their junction lanes):
         # read only the lanes where the fleet can be (lane_neighbourhood), which gives what
         # reading them all gives (tests/sumo/test_road.py compares the two)
@@ -186,6 +189,11 @@ class SumoBridge:
         self.edge_code = edge_code  # edge id -> code (lanes of an edge are contiguous)
         self.lane_edge = np.array([edge_code[e] for e in self.lanes.edge], np.int64)
         self.road = None  # cosim.sumo_bridge.road.RoadPerception (dil), told every route
+        # lane fronts' leaders from the road's tables (getLeader only near occupied junction
+        # links); verify_leaders (tests) asks SUMO for every front and compares
+        self.own_leaders = True
+        self.verify_leaders = False
+        self.leaders_asked = self.leaders_walked = self.leaders_hidden = 0
         self.rerouted = 0  # vehicles that took another turn, stuck at the end of their lane
         self._index_in_edge = np.asarray(self.lanes.index_in_edge, np.int64)
         self._empty = np.zeros(0)  # stands in for an array a kernel does not read
@@ -249,6 +257,7 @@ class SumoBridge:
             self.veh_length[i] = d.length
         api.start([*self.sumo_args(gui), "--additional-files", str(add)])
         self._started = True
+        self.state_epoch += 1
         self.v = api.vehicle
         self.sim = api.simulation
         self._ts = float(self.sim.getDeltaT())  # s, SUMO's TS (its Euler step: pos += v TS)
@@ -423,23 +432,16 @@ class SumoBridge:
         raw = getattr(getattr(self.api, "_libsumo", None), f"vehicle_{name}", None)
         return raw if raw is not None else getattr(self.v, name)
 
-    def _scan(self, which) -> tuple[list[str], list[int], list[int], list[str]]:
-        """Lanes ``which`` read from SUMO: the vehicle ids lane by lane (back to front), the
-        occupied lanes, how many each holds and their front vehicles."""
-        get_ids = self._get_lane_ids
-        lane_ids = self._lane_ids
-        all_ids: list[str] = []
-        nonempty: list[int] = []
-        counts: list[int] = []
-        fronts: list[str] = []
-        for li in which:
-            ids = get_ids(lane_ids[li])
-            if ids:
-                all_ids.extend(ids)
-                nonempty.append(li)
-                counts.append(len(ids))
-                fronts.append(ids[-1])
-        return all_ids, nonempty, counts, fronts
+    def _scan(self, which: np.ndarray) -> tuple[list[str], np.ndarray, np.ndarray, list[str]]:
+        """Lanes ``which`` (int64 lane indices) read from SUMO: the vehicle ids lane by lane
+        (back to front), the occupied lanes and how many each holds (int64 arrays) and their
+        front vehicles. One ``getLastStepVehicleIDs`` a lane, iterated in C (map, compress)."""
+        lists = list(map(self._get_lane_ids, map(self._lane_ids.__getitem__, which.tolist())))
+        n = np.fromiter(map(len, lists), np.int64, len(lists))
+        occupied = list(compress(lists, lists))
+        nz = n > 0
+        return (list(chain.from_iterable(occupied)), which[nz], n[nz],
+                [ids[-1] for ids in occupied])
 
     def read(self):
         """One pull's readings from SUMO: ``(rows, lanes, counts, pos, speed, front_leader,
@@ -459,14 +461,14 @@ class SumoBridge:
             st = self.state
             which = _k.candidate_lanes(st.active, st.pending, st.lane, st.pos, st.speed,
                                        self._ts, self.lanes.length, *self._near,
-                                       self._mark).tolist()
-            all_ids, nonempty, counts, fronts = scan(which)
+                                       self._mark)
+            all_ids, lanes, n_in, fronts = scan(which)
             if len(all_ids) < self._id_count():
                 # a vehicle outside the neighbourhood (never seen in the tests): every lane
                 self.sparse_misses += 1
-                all_ids, nonempty, counts, fronts = scan(range(len(lane_ids)))
+                all_ids, lanes, n_in, fronts = scan(self._every_lane)
         else:
-            all_ids, nonempty, counts, fronts = scan(range(len(lane_ids)))
+            all_ids, lanes, n_in, fronts = scan(self._every_lane)
         if self.sparse_read and self.verify_sparse:
             every = [v for lid in lane_ids for v in get_ids(lid)]
             if sorted(every) != sorted(all_ids):
@@ -477,8 +479,6 @@ class SumoBridge:
         rows = self._rows_buf[:m]
         if _k.parse_rows(np.frombuffer("".join(all_ids).encode(), np.uint8), rows) != m:
             rows = np.fromiter(map(self.row_of.__getitem__, all_ids), np.int64, m)
-        lanes = np.array(nonempty, np.int64)
-        n_in = np.array(counts, np.int64)
         if self.predict_positions and self.override:
             # dil: a vehicle that stayed on its lane moved exactly its commanded speed x TS;
             # SUMO is asked only for the others (new, lane or edge changed: ~0.3 % a step)
@@ -509,8 +509,18 @@ class SumoBridge:
         get_leader = self._get_leader
         lookahead = self.lookahead
         row_of = self.row_of
-        for j, vid in enumerate(fronts):
-            res = get_leader(vid, lookahead)  # libsumo ("", -1), TraCI None: none
+        if self.road is not None and self.own_leaders:
+            # the road's tables walk the routes ahead; SUMO is asked only near occupied
+            # junction links (cosim.sumo_bridge._road.front_leaders)
+            ask = self.road.front_leaders(rows, lanes, n_in, pos, f_leader, f_gap).tolist()
+            self.leaders_asked += len(ask)
+            self.leaders_walked += k - len(ask)
+            if self.verify_leaders:
+                self._check_leaders(fronts, f_leader, f_gap, set(ask))
+        else:
+            ask = range(k)
+        for j in ask:
+            res = get_leader(fronts[j], lookahead)  # libsumo ("", -1), TraCI None: none
             f_leader[j] = row_of.get(res[0], -1) if res else -1
             f_gap[j] = res[1] if res else -1.0
         # over one step exact for SUMO's Euler update; over a longer gap between reads the mean
@@ -518,6 +528,25 @@ class SumoBridge:
         dt = max(self.dt, self.t - self._last_pull_t)
         self._last_pull_t = self.t
         return rows, lanes, n_in, pos, speed, f_leader, f_gap, dt
+
+    def _check_leaders(self, fronts: list[str], f_leader: np.ndarray, f_gap: np.ndarray,
+                       asked: set[int]) -> None:
+        """Tests (:attr:`verify_leaders`): every walked front's leader against SUMO's
+        getLeader. Allowed: the same vehicle at the same gap (1e-6 m: the sums differ in
+        order), or SUMO none where it stops at a closed link (counted in
+        :attr:`leaders_hidden`). Anything else raises."""
+        for j, vid in enumerate(fronts):
+            if j in asked:
+                continue
+            res = self._get_leader(vid, self.lookahead)
+            lead = self.row_of.get(res[0], -1) if res else -1
+            if lead < 0 and f_leader[j] >= 0:
+                self.leaders_hidden += 1
+                continue
+            if lead != f_leader[j] or (lead >= 0 and abs(res[1] - f_gap[j]) > 1e-6):
+                raise AssertionError(
+                    f"t = {self.t}: leader of {vid}: walked {f_leader[j]} at {f_gap[j]} m, "
+                    f"SUMO {res[0] if res else None!r} at {res[1] if res else None} m")
 
     def pull(self) -> FleetState:
         """Read every vehicle's state into :attr:`state` (one pass of bulk getters).
@@ -748,6 +777,7 @@ class SumoBridge:
         path = Path(path)
         path.write_bytes(data)
         self.sim.loadState(str(path))
+        self.state_epoch += 1
         st = self.state
         lc = LANE_CHANGE_ON if self.lane_change else LANE_CHANGE_STRATEGIC_ONLY
         for row, vid in enumerate(self.ids):

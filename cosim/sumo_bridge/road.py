@@ -52,6 +52,16 @@ YIELD_STATES = "mgoZs=w"
 """link characters on which a driver yields (``w``: SUMO's 'allway' right-before-left)"""
 
 
+def _is_static(trafficlight, tid: str) -> bool:
+    """Whether light ``tid`` runs a fixed-time program (its state changes only at the switch
+    times SUMO announces; actuated, delay-based and NEMA programs may switch at any step)."""
+    prog = trafficlight.getProgram(tid)
+    for logic in trafficlight.getAllProgramLogics(tid):
+        if logic.programID == prog:
+            return int(logic.type) == 0  # TRAFFICLIGHT_TYPE_STATIC (libsumo's constants)
+    return False
+
+
 @dataclass(frozen=True)
 class RoadTable:
     """Static link tables of a network, in the bridge's lane indices (``LaneTable`` order)."""
@@ -69,6 +79,12 @@ class RoadTable:
     int_rest: np.ndarray  # (L,) m, junction lanes after this one on its link
     int_to_lane: np.ndarray  # (L,) int64, the lane a junction lane leads to
     edge_lane0: np.ndarray  # (E+1,) int64, lanes of edge e: edge_lane0[e]:edge_lane0[e+1]
+    link_via0: np.ndarray  # (K+1,) int64, junction lanes of link k in order: link_via[...]
+    link_via: np.ndarray  # (V,) int64
+    conf0: np.ndarray  # (K+1,) int64, links near link k (foes, same from/to edge): conf[...]
+    conf: np.ndarray  # (C,) int64
+    lane_in0: np.ndarray  # (L+1,) int64, links entering lane l: lane_in[lane_in0[l]:...]
+    lane_in: np.ndarray  # (I,) int64
     tls_ids: tuple[str, ...]
     tls_len: tuple[int, ...]  # links per traffic light (length of its state string)
     has_yield: bool  # any link that yields (static state)
@@ -85,18 +101,21 @@ def _open(path: Path):
     return gzip.open(path, "rb") if path.suffix == ".gz" else path.open("rb")
 
 
-def _responses(net_file: Path) -> dict[str, dict[int, str]]:
-    """junction id -> request index -> response bit string (SUMO's right-of-way logic)."""
-    out: dict[str, dict[int, str]] = {}
+def _responses(net_file: Path) -> tuple[dict[str, dict[int, str]], dict[str, dict[int, str]]]:
+    """junction id -> request index -> bit string: the ``response`` (whom a link yields to,
+    SUMO's right-of-way logic) and the ``foes`` (every link it conflicts with)."""
+    resp: dict[str, dict[int, str]] = {}
+    foes: dict[str, dict[int, str]] = {}
     with _open(net_file) as fh:
         for _, el in ET.iterparse(fh, events=("end",)):
             if el.tag == "junction":
-                req = {int(r.get("index")): r.get("response", "")
-                       for r in el.iter("request")}
-                if req:
-                    out[el.get("id")] = req
+                reqs = list(el.iter("request"))
+                if reqs:
+                    resp[el.get("id")] = {int(r.get("index")): r.get("response", "")
+                                          for r in reqs}
+                    foes[el.get("id")] = {int(r.get("index")): r.get("foes", "") for r in reqs}
                 el.clear()
-    return out
+    return resp, foes
 
 
 def _junction_indices(node) -> dict[tuple[str, str], int]:
@@ -133,7 +152,7 @@ def read_road(net_file: str | Path, lane_index: dict[str, int], edge_code: dict[
 
     net_file = Path(net_file)
     net = read_net(net_file, True)
-    resp = _responses(net_file)
+    resp, conflicts = _responses(net_file)
     n_lanes = len(lane_index)
     tls_ids = tuple(sorted(t.getID() for t in net.getTrafficLights()))
     tls_len = []
@@ -157,9 +176,16 @@ def read_road(net_file: str | Path, lane_index: dict[str, int], edge_code: dict[
                 while v_id:
                     vl = net.getLane(v_id)
                     via.append(vl)
-                    nxt = [o for o in vl.getOutgoing()
-                           if o.getToLane().getEdge().getFunction() == "internal"]
-                    v_id = nxt[0].getToLane().getID() if nxt else ""
+                    # the next junction lane: the connection's own via (the second part of a
+                    # left turn behind an internal junction) or an internal lane it leads to
+                    v_id = ""
+                    for o in vl.getOutgoing():
+                        if o.getViaLaneID():
+                            v_id = o.getViaLaneID()
+                            break
+                        if o.getToLane().getEdge().getFunction() == "internal":
+                            v_id = o.getToLane().getID()
+                            break
                 node = c.getJunction()
                 nid = node.getID()
                 if nid not in jidx_cache:
@@ -189,6 +215,29 @@ def read_road(net_file: str | Path, lane_index: dict[str, int], edge_code: dict[
         foe_lists.append(js)
     foe0 = np.concatenate([[0], np.cumsum([len(f) for f in foe_lists])]).astype(np.int64)
     foes = np.array([j for f in foe_lists for j in f], np.int64)
+    # links whose vehicles SUMO's getLeader may report to a vehicle on link k (front_leaders
+    # asks SUMO while one of them is occupied): the junction's foes of k (its <request> foes
+    # bits: crossing and merging) and the links from or into the same edges as k (diverging
+    # and parallel lanes; measured: without them getLeader saw vehicles front_leaders did not)
+    from_edge = [int(lane_edge[x[0]]) for x in links]
+    by_node: dict[str, list[int]] = {}
+    for k, x in enumerate(links):
+        by_node.setdefault(x[7], []).append(k)
+    conf_lists = []
+    for k, x in enumerate(links):
+        r = conflicts.get(x[7], {}).get(x[8], "")
+        js = {by_junction[(x[7], b)] for b in range(len(r))
+              if r[len(r) - 1 - b] == "1" and (x[7], b) in by_junction}
+        js.update(q for q in by_node[x[7]] if q != k and (
+            from_edge[q] == from_edge[k] or links[q][2] == x[2]))
+        conf_lists.append(sorted(js))
+    conf0 = np.concatenate([[0], np.cumsum([len(f) for f in conf_lists])]).astype(np.int64)
+    conf = np.array([j for f in conf_lists for j in f], np.int64)
+    into = [[] for _ in range(n_lanes)]  # the links entering each lane
+    for k, x in enumerate(links):
+        into[x[1]].append(k)
+    lane_in0 = np.concatenate([[0], np.cumsum([len(f) for f in into])]).astype(np.int64)
+    lane_in = np.array([k for f in into for k in f], np.int64)
     int_link = np.full(n_lanes, -1, np.int64)
     int_rest = np.zeros(n_lanes)
     int_to_lane = np.full(n_lanes, -1, np.int64)
@@ -204,6 +253,8 @@ def read_road(net_file: str | Path, lane_index: dict[str, int], edge_code: dict[
     edge_lane0 = np.searchsorted(lane_edge, np.arange(n_edges + 1)).astype(np.int64)
     if not np.all(np.diff(lane_edge) >= 0):
         raise ValueError("lanes of an edge are not contiguous in the lane table")
+    link_via0 = np.concatenate([[0], np.cumsum([len(x[9]) for x in links])]).astype(np.int64)
+    link_via = np.array([q for x in links for q in x[9]], np.int64)
     states = np.array([x[6] for x in links], np.uint8)
     yields = {ord(c) for c in YIELD_STATES}
     static_yield = any(int(s) in yields for s, x in zip(states, links) if x[5] < 0)
@@ -232,7 +283,9 @@ def read_road(net_file: str | Path, lane_index: dict[str, int], edge_code: dict[
         link_sig_pos=np.array([x[5] for x in links], np.int64),
         link_state=states if k_n else np.zeros(0, np.uint8),
         foe0=foe0, foes=foes, int_link=int_link, int_rest=int_rest, int_to_lane=int_to_lane,
-        edge_lane0=edge_lane0, tls_ids=tls_ids, tls_len=tuple(int(x) for x in tls_len),
+        edge_lane0=edge_lane0, link_via0=link_via0, link_via=link_via,
+        conf0=conf0, conf=conf, lane_in0=lane_in0, lane_in=lane_in, tls_ids=tls_ids,
+        tls_len=tuple(int(x) for x in tls_len),
         has_yield=static_yield, has_lane_ends=ends, has_limits=limits)
 
 
@@ -284,6 +337,8 @@ class RoadPerception:
         self.leader_speed = np.full(n, np.nan)
         self.present = np.zeros(n, bool)
         self._get_state = None
+        self._lead_buf = None
+        self.verify_signals = False  # tests: read every light every step and compare
         self._end_since = np.full(n, np.inf)  # s, since when a row stands at its lane end
         bridge.road = self
         for row, edges in bridge.routes.items():
@@ -303,20 +358,71 @@ class RoadPerception:
             self.ri[_r.RI_GO, row] = 0
             self.ri[_r.RI_FLAGS, row] = 0
 
+    def front_leaders(self, rows: np.ndarray, lanes: np.ndarray, counts: np.ndarray,
+                      pos: np.ndarray, f_leader: np.ndarray, f_gap: np.ndarray) -> np.ndarray:
+        """The lane fronts' leaders from one read (:func:`_road.front_leaders`) into
+        ``f_leader``/``f_gap``; returns the indices of ``lanes`` whose front SUMO must be asked
+        (getLeader), those entries left unset."""
+        if self._lead_buf is None:
+            T, b = self.table, self.bridge
+            self._lead_buf = (np.full(b.lanes.length.size, -1, np.int64),
+                              np.zeros(T.link_to_lane.size, bool),
+                              np.empty(b.lanes.length.size, np.int64))
+            self._lead_static = (T.lane_link0, T.link_to_lane, T.link_to_edge, T.link_via0,
+                                 T.link_via, T.int_link, T.conf0, T.conf, T.lane_in0, T.lane_in)
+        first, link_occ, ask = self._lead_buf
+        b = self.bridge
+        n = _r.front_leaders(rows, lanes, counts, pos, b.veh_length, b.min_gap,
+                             b.lanes.length, b.lanes.internal, b.lane_edge, self.route,
+                             self.rlen, self.ri[_r.RI_IDX], *self._lead_static, b.lookahead,
+                             first, link_occ, f_leader, f_gap, ask)
+        return ask[:n]
+
     def read_signals(self) -> np.ndarray:
-        """The traffic lights' current states into :attr:`sig` (one call per light)."""
-        if not self.table.tls_ids:
+        """The traffic lights' current states into :attr:`sig`.
+
+        A light with a fixed-time (static) program keeps its state until the switch SUMO
+        announces (``getNextSwitch``): it is read again only from that time on (until the read
+        shows the next switch ahead), the others every step. On grid6 that is 6 reads in ~45 s
+        instead of 6 a step; the states are those of reading every light every step
+        (``tests/sumo/test_road.py``). A loaded SUMO state (:meth:`SumoBridge.load_sumo_state`)
+        reads every light again."""
+        tls = self.table.tls_ids
+        if not tls:
             return self.sig
+        b = self.bridge
         if self._get_state is None:
-            api = self.bridge.api
-            raw = getattr(getattr(api, "_libsumo", None), "trafficlight_getRedYellowGreenState",
-                          None)
+            api = b.api
+            lib = getattr(api, "_libsumo", None)
+            raw = getattr(lib, "trafficlight_getRedYellowGreenState", None)
             self._get_state = raw if raw is not None else api.trafficlight.getRedYellowGreenState
-        get = self._get_state
-        s = "".join([get(t).ljust(m, "O")[:m] for t, m in
-                     zip(self.table.tls_ids, self.table.tls_len)])
-        self.sig[:] = np.frombuffer(s.encode("ascii"), np.uint8)
-        return self.sig
+            raw = getattr(lib, "trafficlight_getNextSwitch", None)
+            self._get_next = raw if raw is not None else api.trafficlight.getNextSwitch
+            self._static = [_is_static(api.trafficlight, tid) for tid in tls]
+            self._sig_next = [-np.inf] * len(tls)  # s: when each light is read next
+            self._sig_off = np.concatenate([[0], np.cumsum(self.table.tls_len)]).astype(int)
+            self._epoch = None
+        if self._epoch != b.state_epoch:  # a new or a loaded SUMO state: read every light
+            self._epoch = b.state_epoch
+            self._sig_next = [-np.inf] * len(tls)
+        get, get_next, nxt, off = self._get_state, self._get_next, self._sig_next, self._sig_off
+        now = b.t + 0.5 * b.dt  # (a switch at t lands on a step: half a step of rounding)
+        sig = self.sig
+        for i, tid in enumerate(tls):
+            if nxt[i] > now:
+                continue
+            m = off[i + 1] - off[i]
+            sig[off[i]:off[i + 1]] = np.frombuffer(get(tid).ljust(m, "O")[:m].encode("ascii"),
+                                                   np.uint8)
+            if self._static[i]:
+                nxt[i] = get_next(tid)
+        if self.verify_signals:
+            every = "".join([get(t).ljust(off[i + 1] - off[i], "O")[:off[i + 1] - off[i]]
+                             for i, t in enumerate(tls)])
+            if every.encode("ascii") != sig.tobytes():
+                raise AssertionError(f"t = {b.t}: cached signal states {sig.tobytes()!r} differ "
+                                     f"from SUMO's {every!r}")
+        return sig
 
     def kernel_state(self) -> dict:
         """The road's arrays by road_step's parameter names (after the fleet's block;

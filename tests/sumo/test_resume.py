@@ -64,7 +64,9 @@ def test_sigkill_at_a_random_point_then_resume_gives_the_same_bytes(reference, t
     deadline = time.monotonic() + 120
     while not ck.exists() and proc.poll() is None and time.monotonic() < deadline:
         time.sleep(0.01)
-    delay = random.uniform(0.0, 2.0)
+    # within about 15 s simulated of the first checkpoint (the 130 s run takes ~4 s of wall
+    # clock on these machines: delays up to 2 s raced the run's end)
+    delay = random.uniform(0.0, 0.5)
     print(f"SIGKILL {delay:.2f} s after the first checkpoint")
     time.sleep(delay)
     os.kill(proc.pid, signal.SIGKILL)

@@ -105,6 +105,62 @@ def test_static_tables_of_a_priority_merge():
     assert T.acts and T.tls_ids
 
 
+def test_a_left_turn_behind_an_internal_junction_has_both_junction_lanes():
+    """RiLSA1's em_1 -> ms turns left through :0_5_0 and, behind the internal junction, :0_13_0
+    (the second part is the via of a connection of the first): both are the link's junction
+    lanes, in order, and the link's length through the junction is theirs."""
+    from cosim.sumo_bridge.bridge import SumoBridge
+    from cosim.sumo_bridge.road import read_road
+
+    net = wheel_net("sumolib/scenario/scenarios/RealWorld/RiLSA_example1/rilsa1.net.xml")
+    b = SumoBridge(net, n=2, step_length=0.1, seed=1)
+    T = read_road(net, b.lane_index, b.edge_code, b.lane_edge, b.drive_lanes,
+                  b.lanes.speed, b.lanes.length)
+    ids = b.lanes.ids
+    lane = b.lane_index["em_1"]
+    (k,) = [k for k in range(T.lane_link0[lane], T.lane_link0[lane + 1])
+            if ids[T.link_to_lane[k]] == "ms_0"]
+    via = [ids[q] for q in T.link_via[T.link_via0[k]:T.link_via0[k + 1]]]
+    assert via == [":0_5_0", ":0_13_0"]
+    assert T.link_via_len[k] == pytest.approx(sum(b.lanes.length[b.lane_index[v]] for v in via))
+    assert T.int_link[b.lane_index[":0_13_0"]] == k
+    assert T.int_rest[b.lane_index[":0_5_0"]] == pytest.approx(
+        b.lanes.length[b.lane_index[":0_13_0"]])
+
+
+@pytest.mark.parametrize("net", ["urban_grid", "motorway_ramp", "game/grid6/grid6.net.xml",
+                                 "game/ramp/ramp.net.xml", "game/highway/highway.net.xml",
+                                 "sumolib/scenario/scenarios/RealWorld/RiLSA_example1/rilsa1.net.xml"])
+def test_lane_fronts_leaders_walked_as_sumo_reports_them(net):
+    """The lane fronts' leaders walked on the road's tables (getLeader asked only near occupied
+    junction links) against SUMO's getLeader for every walked front at every step
+    (verify_leaders raises on a different vehicle or a gap off by more than 1e-6 m; allowed:
+    SUMO none where it stops at a closed link). Most fronts are walked, some are asked."""
+    path = net if "/" not in net else wheel_net(net)
+    eng = Engine(scenario(path, duration=150.0, vehicles=100,
+                          **{"driver.distracted_fraction": 0.05}))
+    b = eng.bridge
+    b.verify_leaders = True
+    eng.run()
+    total = b.leaders_walked + b.leaders_asked
+    assert b.leaders_walked > 0.5 * total
+    assert b.leaders_asked > 0  # junctions with traffic: SUMO is asked there
+    assert b.leaders_hidden < 0.05 * total
+
+
+def test_walked_leaders_cost_no_collisions_on_networks():
+    """The same run with getLeader for every front and with walked leaders: both within the
+    acceptance (cfm + 2) on grid6, whose junctions carry the most traffic."""
+    path = wheel_net("game/grid6/grid6.net.xml")
+    counts = []
+    for own in (False, True):
+        eng = Engine(scenario(path, duration=150.0, vehicles=100))
+        eng.bridge.own_leaders = own
+        counts.append(eng.run().summary["collisions"])
+    cfm = run(scenario(path, mode="cfm", duration=150.0, vehicles=100)).summary["collisions"]
+    assert max(counts) <= cfm + 2
+
+
 def test_dilemma_distance_is_the_documented_rule():
     from cosim.sumo_bridge._road import dilemma_distance
 
@@ -193,6 +249,38 @@ def test_fused_and_staged_road_steps_agree():
     np.testing.assert_array_equal(v1, v2)
     np.testing.assert_array_equal(w1, w2)
     np.testing.assert_array_equal(p1, p2)
+
+
+@pytest.mark.parametrize("net", ["urban_grid", "game/grid6/grid6.net.xml",
+                                 "sumolib/scenario/scenarios/RealWorld/RiLSA_example1/rilsa1.net.xml"])
+def test_signal_states_read_at_switches_equal_reading_every_step(net):
+    """Fixed-time lights are read again only at the switches SUMO announces: at every step of a
+    run their states equal SUMO's read light by light (verify_signals raises otherwise), also
+    after a snapshot is restored (a loaded SUMO state drops the cache)."""
+    path = net if "/" not in net else wheel_net(net)
+    eng = Engine(scenario(path, duration=100.0, vehicles=60))
+    road = eng.road
+    road.verify_signals = True
+    eng.start()
+    try:
+        eng.advance(20.0)
+        assert all(road._static)  # these networks' programs are fixed-time
+        snap = eng.snapshot()
+        sig_then = road.sig.copy()
+        reads = []
+        get = road._get_state
+        road._get_state = lambda tid: reads.append(tid) or get(tid)
+        road.verify_signals = False
+        eng.advance(80.0)  # 600 steps
+        n_tls = len(road.table.tls_ids)
+        assert 0 < len(reads) < 600 * n_tls / 20  # the programs switch every >= 2 s
+        road._get_state = get
+        road.verify_signals = True
+        eng.restore(snap)
+        np.testing.assert_array_equal(road.sig, sig_then)
+        eng.advance(100.0)  # verified at every step, from the restored state on
+    finally:
+        eng.close()
 
 
 @pytest.mark.parametrize("net", ["urban_grid", "game/grid6/grid6.net.xml"])
