@@ -119,7 +119,7 @@ def test_any_true():
 
 
 def test_candidate_lanes_reads_lanes_ahead_only_for_vehicles_that_can_reach_them():
-    # lanes: 0 and 1 one edge (siblings), 2 the lane after them, 3 unrelated
+    # lanes: 0 and 1 one edge (siblings), 2 the lane after them, 3 unrelated (its edge's only)
     from cosim.sumo_bridge._kernels import CROSS_MARGIN, candidate_lanes
 
     near0 = np.array([0, 3, 6, 7, 8])
@@ -128,18 +128,54 @@ def test_candidate_lanes_reads_lanes_ahead_only_for_vehicles_that_can_reach_them
     sib = np.array([0, 1, 0, 1, 2, 3])
     length = np.array([100.0, 100.0, 50.0, 80.0])
     mark = np.zeros(4, bool)
+    keep = np.zeros(4, bool)
+    no_cache = np.zeros(4, bool)
     active = np.array([True, True, False, False])
     pending = np.array([False, False, True, False])
     lane = np.array([0, 3, 3, -1])
     speed = np.array([10.0, 10.0, 0.0, 0.0])
     # row 0 far from the end of lane 0: its edge only; row 2 pending on lane 3
     pos = np.array([50.0, 10.0, 0.0, 0.0])
-    got = candidate_lanes(active, pending, lane, pos, speed, 0.1, length, near0, near, sib0,
-                          sib, mark)
-    assert got.tolist() == [0, 1, 3]
-    assert not mark.any()
+    got, kept = candidate_lanes(active, pending, lane, pos, speed, 0.1, length, near0, near,
+                                sib0, sib, mark, keep, no_cache)
+    assert got.tolist() == [0, 1, 3] and kept.tolist() == []
+    assert not mark.any() and not keep.any()
     # row 0 within reach of the end (its step of 1 m plus the margin): the lane ahead too
     pos[0] = 100.0 - 1.0 - CROSS_MARGIN + 1e-9
-    got = candidate_lanes(active, pending, lane, pos, speed, 0.1, length, near0, near, sib0,
-                          sib, mark)
+    got, kept = candidate_lanes(active, pending, lane, pos, speed, 0.1, length, near0, near,
+                                sib0, sib, mark, keep, no_cache)
     assert got.tolist() == [0, 1, 2, 3]
+
+
+def test_candidate_lanes_keep_the_list_of_a_single_lane_nobody_can_enter_or_leave():
+    from cosim.sumo_bridge._kernels import candidate_lanes
+
+    near0 = np.array([0, 3, 6, 7, 8])
+    near = np.array([0, 1, 2, 0, 1, 2, 2, 3])
+    sib0 = np.array([0, 2, 4, 5, 6])
+    sib = np.array([0, 1, 0, 1, 2, 3])
+    length = np.array([100.0, 100.0, 50.0, 80.0])
+    mark = np.zeros(4, bool)
+    keep = np.zeros(4, bool)
+    cache_ok = np.ones(4, bool)
+    active = np.array([True, True, True])
+    pending = np.zeros(3, bool)
+    speed = np.array([10.0, 10.0, 10.0])
+    # row 1 on lane 3 (its edge's only lane) far from the end: kept; row 0 on the two-lane
+    # edge: read (a lane change may come); row 2 on lane 2, the only lane of its edge, too
+    lane = np.array([0, 3, 2])
+    pos = np.array([50.0, 10.0, 5.0])
+    got, kept = candidate_lanes(active, pending, lane, pos, speed, 0.1, length, near0, near,
+                                sib0, sib, mark, keep, cache_ok)
+    assert got.tolist() == [0, 1] and kept.tolist() == [2, 3]
+    assert not mark.any() and not keep.any()
+    # no list of lane 3 from the last step: read
+    cache_ok[3] = False
+    got, kept = candidate_lanes(active, pending, lane, pos, speed, 0.1, length, near0, near,
+                                sib0, sib, mark, keep, cache_ok)
+    assert got.tolist() == [0, 1, 3] and kept.tolist() == [2]
+    # row 0 can reach the end of lane 0: lane 2 ahead is read, not kept
+    pos[0] = 99.5
+    got, kept = candidate_lanes(active, pending, lane, pos, speed, 0.1, length, near0, near,
+                                sib0, sib, mark, keep, cache_ok)
+    assert got.tolist() == [0, 1, 2, 3] and kept.tolist() == []

@@ -241,13 +241,18 @@ CROSS_MARGIN = 1.0  # m: a vehicle this near its lane's end after the step may b
 
 @njit(cache=True)
 def candidate_lanes(active, pending, lane, pos, speed, ts, lane_length, near0, near, sib0, sib,
-                    mark):
-    """Sorted indices of the lanes where the fleet can be now
-    (:func:`cosim.sumo_bridge.geometry.lane_neighbourhood`): for a vehicle that was on lane l at
-    the last read and whose commanded ``speed`` x ``ts`` cannot take it within ``CROSS_MARGIN``
-    of the lane's end, l and its edge's other lanes (a lane change); for one that can, and for
-    one being inserted, those and the lanes up to two ahead. ``mark`` (L,) bool scratch, left
-    all False. (A vehicle outside these lanes is found by the reader's count check.)"""
+                    mark, keep, cache_ok):
+    """The lanes to read from SUMO now and the lanes whose list of the last read still holds
+    (:func:`cosim.sumo_bridge.geometry.lane_neighbourhood`), sorted int64 each.
+
+    For a vehicle that was on lane l at the last read and whose commanded ``speed`` x ``ts``
+    cannot take it within ``CROSS_MARGIN`` of the lane's end: l and its edge's other lanes (a
+    lane change), or, when l is its edge's only lane and ``cache_ok[l]`` (l's list was taken at
+    the last step), l is kept: nothing enters or leaves such a lane in the step but over its
+    ends, and whoever can reach those marks it to be read. For one that can reach the end, and
+    for one being inserted: those and the lanes up to two ahead. ``mark`` and ``keep`` (L,)
+    bool scratch, left all False. (A vehicle outside these lanes, or one listed twice, is
+    found by the reader's count check.)"""
     for r in range(active.size):
         ln = lane[r]
         if ln < 0:
@@ -257,8 +262,25 @@ def candidate_lanes(active, pending, lane, pos, speed, ts, lane_length, near0, n
             for q in range(near0[ln], near0[ln + 1]):
                 mark[near[q]] = True
         elif active[r]:
-            for q in range(sib0[ln], sib0[ln + 1]):
-                mark[sib[q]] = True
+            if sib0[ln + 1] - sib0[ln] == 1 and cache_ok[ln]:
+                keep[ln] = True
+            else:
+                for q in range(sib0[ln], sib0[ln + 1]):
+                    mark[sib[q]] = True
     out = np.flatnonzero(mark)
+    n_kept = 0
+    for q in range(keep.size):
+        if keep[q]:
+            if not mark[q]:
+                n_kept += 1
+            else:
+                keep[q] = False
+    kept = np.empty(n_kept, np.int64)
+    j = 0
+    for q in range(keep.size):
+        if keep[q]:
+            kept[j] = q
+            j += 1
+            keep[q] = False
     mark[out] = False
-    return out
+    return out, kept

@@ -185,6 +185,13 @@ class SumoBridge:
         self.verify_sparse = False  # tests: read every lane too and compare
         self.sparse_misses = 0  # steps the sparse read fell back to reading every lane
         self._mark = np.zeros(len(self._lane_ids), bool)
+        self._keep = np.zeros(len(self._lane_ids), bool)
+        # each lane's vehicle ids at the last read, valid where _cache_ok (taken last step)
+        self._lists: list = [()] * len(self._lane_ids)
+        self._cache_ok = np.zeros(len(self._lane_ids), bool)
+        self._no_cache = np.zeros(len(self._lane_ids), bool)
+        self.lanes_kept = 0  # lane lists taken from the last read instead of SUMO
+        self.keep_lanes = True  # (A/B switch: False reads every candidate lane)
         edge_code = {e: i for i, e in enumerate(dict.fromkeys(self.lanes.edge))}
         self.edge_code = edge_code  # edge id -> code (lanes of an edge are contiguous)
         self.lane_edge = np.array([edge_code[e] for e in self.lanes.edge], np.int64)
@@ -365,16 +372,24 @@ class SumoBridge:
             self.row_of.pop(vid, None)
             self.ids[row] = None
             st = self.state
+            self._left_lane(row)
             st.active[row] = False
             st.pending[row] = False
             st.wrecked[row] = False
-            st.lane[row] = -1
             st.pos[row] = np.nan
             st.speed[row] = 0.0
             st.accel[row] = 0.0
             st.leader[row] = -1
             st.gap[row] = np.inf
             st.leader_speed[row] = np.nan
+
+    def _left_lane(self, row: int) -> None:
+        """``row``'s vehicle is off SUMO's lanes (removed, arrived, insertion given up): its
+        last lane's list is read again, not kept (:func:`_kernels.candidate_lanes`)."""
+        ln = self.state.lane[row]
+        if ln >= 0:
+            self._cache_ok[ln] = False
+        self.state.lane[row] = -1
 
     def free_gaps(self, min_size: float = -np.inf) -> list[tuple[int, float, float, int, int]]:
         """Free gaps within lanes, largest first: (lane, back m, front m, row behind, row ahead).
@@ -432,11 +447,27 @@ class SumoBridge:
         raw = getattr(getattr(self.api, "_libsumo", None), f"vehicle_{name}", None)
         return raw if raw is not None else getattr(self.v, name)
 
-    def _scan(self, which: np.ndarray) -> tuple[list[str], np.ndarray, np.ndarray, list[str]]:
-        """Lanes ``which`` (int64 lane indices) read from SUMO: the vehicle ids lane by lane
-        (back to front), the occupied lanes and how many each holds (int64 arrays) and their
-        front vehicles. One ``getLastStepVehicleIDs`` a lane, iterated in C (map, compress)."""
-        lists = list(map(self._get_lane_ids, map(self._lane_ids.__getitem__, which.tolist())))
+    def _scan(self, which: np.ndarray, kept: np.ndarray | None = None
+              ) -> tuple[list[str], np.ndarray, np.ndarray, list[str]]:
+        """Lanes ``which`` (int64 lane indices, sorted) read from SUMO, and ``kept`` (sorted)
+        taken from the last read: the vehicle ids lane by lane (back to front), the occupied
+        lanes and how many each holds (int64 arrays) and their front vehicles. One
+        ``getLastStepVehicleIDs`` a lane read, iterated in C (map, compress, chain); every lane
+        listed becomes the cache of the next step's read."""
+        w = which.tolist()
+        lists = list(map(self._get_lane_ids, map(self._lane_ids.__getitem__, w)))
+        cache = self._lists
+        list(map(cache.__setitem__, w, lists))
+        if kept is not None and kept.size:
+            self.lanes_kept += kept.size
+            both = np.concatenate([which, kept])
+            order = np.argsort(both, kind="stable").tolist()
+            lists += map(cache.__getitem__, kept.tolist())
+            lists = list(map(lists.__getitem__, order))
+            which = both[order]
+        ok = self._cache_ok
+        ok[:] = False
+        ok[which] = True
         n = np.fromiter(map(len, lists), np.int64, len(lists))
         occupied = list(compress(lists, lists))
         nz = n > 0
@@ -459,22 +490,31 @@ class SumoBridge:
             if self._near is None:
                 self._near = lane_neighbourhood(self.net_file, self.lane_index)
             st = self.state
-            which = _k.candidate_lanes(st.active, st.pending, st.lane, st.pos, st.speed,
-                                       self._ts, self.lanes.length, *self._near,
-                                       self._mark)
-            all_ids, lanes, n_in, fronts = scan(which)
-            if len(all_ids) < self._id_count():
-                # a vehicle outside the neighbourhood (never seen in the tests): every lane
+            which, kept = _k.candidate_lanes(st.active, st.pending, st.lane, st.pos, st.speed,
+                                             self._ts, self.lanes.length, *self._near,
+                                             self._mark, self._keep,
+                                             self._cache_ok if self.keep_lanes else self._no_cache)
+            all_ids, lanes, n_in, fronts = scan(which, kept)
+            if len(all_ids) != self._id_count():
+                # a vehicle outside the neighbourhood or listed twice (never seen in the
+                # tests): every lane
                 self.sparse_misses += 1
                 all_ids, lanes, n_in, fronts = scan(self._every_lane)
         else:
             all_ids, lanes, n_in, fronts = scan(self._every_lane)
         if self.sparse_read and self.verify_sparse:
-            every = [v for lid in lane_ids for v in get_ids(lid)]
-            if sorted(every) != sorted(all_ids):
+            # lane by lane, in order: what every lane read from SUMO holds
+            every = {li: list(get_ids(lid)) for li, lid in enumerate(lane_ids) if get_ids(lid)}
+            got, q = {}, 0
+            for li, c in zip(lanes.tolist(), n_in.tolist()):
+                got[li] = all_ids[q:q + c]
+                q += c
+            if got != every:
+                bad = sorted(li for li in set(got) | set(every) if got.get(li) != every.get(li))
                 raise AssertionError(
-                    f"t = {self.t}: the sparse lane read missed "
-                    f"{sorted(set(every) - set(all_ids))[:5]}")
+                    f"t = {self.t}: the sparse lane read differs from SUMO's lists on lanes "
+                    f"{[lane_ids[li] for li in bad[:5]]}: "
+                    f"{[(got.get(li), every.get(li)) for li in bad[:2]]}")
         m = len(all_ids)
         rows = self._rows_buf[:m]
         if _k.parse_rows(np.frombuffer("".join(all_ids).encode(), np.uint8), rows) != m:
@@ -671,7 +711,7 @@ class SumoBridge:
                     self.row_of.pop(vid, None)
                     self.ids[row] = None
                     st.pending[row] = False
-                    st.lane[row] = -1
+                    self._left_lane(row)
                     self.failed_insertions[row] += 1
                     self.departed_rows.append(int(row))
         for vid in arrived:
@@ -684,7 +724,7 @@ class SumoBridge:
                 self.ids[row] = None
                 st.active[row] = False
                 st.pending[row] = False  # (it may have left before a read saw it arrive)
-                st.lane[row] = -1
+                self._left_lane(row)
                 self.departed_rows.append(row)
         if self.t + 1e-9 >= self._next_route_check:
             self.extend_routes()
@@ -778,6 +818,7 @@ class SumoBridge:
         path.write_bytes(data)
         self.sim.loadState(str(path))
         self.state_epoch += 1
+        self._cache_ok[:] = False
         st = self.state
         lc = LANE_CHANGE_ON if self.lane_change else LANE_CHANGE_STRATEGIC_ONLY
         for row, vid in enumerate(self.ids):

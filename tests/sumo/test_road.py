@@ -283,10 +283,13 @@ def test_signal_states_read_at_switches_equal_reading_every_step(net):
         eng.close()
 
 
-@pytest.mark.parametrize("net", ["urban_grid", "game/grid6/grid6.net.xml"])
+@pytest.mark.parametrize("net", ["urban_grid", "game/grid6/grid6.net.xml",
+                                 "game/highway/highway.net.xml"])
 def test_sparse_lane_read_equals_reading_every_lane(net):
-    """dil on a network with more lanes than vehicles reads only the lanes the fleet can be on;
-    the run is the same, bit for bit, as one that reads every lane."""
+    """dil on a network with more lanes than vehicles reads only the lanes the fleet can be on
+    and keeps the lists of single lanes nobody can enter or leave in the step; at every step
+    the lists equal SUMO's, lane by lane (verify_sparse), and the run is the same, bit for bit,
+    as one that reads every lane."""
     path = net if "/" not in net else wheel_net(net)
     out = []
     for sparse in (True, False):
@@ -297,6 +300,8 @@ def test_sparse_lane_read_equals_reading_every_lane(net):
         eng.bridge.verify_sparse = True  # every step: the lanes read hold every vehicle
         res = eng.run()
         assert eng.bridge.sparse_misses == 0  # the neighbourhood alone held every vehicle
+        if sparse:  # single-lane edges' lists were taken from the last read, lane by lane equal
+            assert eng.bridge.lanes_kept > 0
         out.append((res.collisions.to_dict("list"), eng.bridge.state.pos.copy(),
                     eng.bridge.state.lane.copy(), res.vehicles["distance"].to_numpy()))
     assert out[0][0] == out[1][0]
