@@ -236,6 +236,7 @@ class Engine:
             yield_accel=dp.yield_accel, limit_decel_factor=dp.limit_decel_factor,
             lane_end_margin=dp.lane_end_margin, stop_speed=dp.stop_speed,
             brake_buildup=dp.dilemma_buildup, lane_end_speed=dp.lane_end_speed,
+            lane_change_follow=dp.lane_change_follow, lane_change_yield=dp.lane_change_yield,
             v0_base=self.pop.v0,
             driver_rows=(drv.beta, drv.tau, drv.alpha, drv.s0),
             v0_out=drv.v0)
@@ -560,6 +561,7 @@ class Engine:
         self.driver.prepare(t)
         if self.road is not None:
             self.road.read_signals()
+            self.road.read_lane_changes((rows, lanes, counts))
         act, val = self._dil_step(rows, lanes, counts, pos, f_leader, f_gap, t, dt,
                                   *self._fused_tail)
         b.send(act, val)

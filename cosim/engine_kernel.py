@@ -116,7 +116,7 @@ def _build(digest: int):
                       r_edge_lane0, r_lane_link0, r_link_to_lane, r_link_to_edge,
                       r_link_via_len, r_link_via_speed, r_link_sig_pos, r_link_state, r_foe0,
                       r_foes, r_int_link, r_int_rest, r_int_to_lane, r_sig, r_arr, r_occ, r_par,
-                      r_out_gap, r_out_vl, r_present):
+                      r_lc_gap, r_lc_vl, r_end_ahead, r_out_gap, r_out_vl, r_present):
         """:func:`dil_step` with the road perception (:func:`cosim.sumo_bridge._road.road_step`)
         between the fleet update and the drivers: the drivers see its view (``r_out_gap``,
         ``r_out_vl``, ``r_present``), not the bare leader. The ``r_`` block is road_step's
@@ -131,7 +131,7 @@ def _build(digest: int):
                   r_lane_edge, r_edge_lane0, r_lane_link0, r_link_to_lane, r_link_to_edge,
                   r_link_via_len, r_link_via_speed, r_link_sig_pos, r_link_state, r_foe0,
                   r_foes, r_int_link, r_int_rest, r_int_to_lane, r_sig, r_arr, r_occ, r_par,
-                  r_out_gap, r_out_vl, r_present)
+                  r_lc_gap, r_lc_vl, r_end_ahead, r_out_gap, r_out_vl, r_present)
         driver_step(t, speed, accel, r_out_gap, r_out_vl, r_present, f, i8, b, idx, par,
                     table)
         stamp_where(last_distracted, t, b[B_DISTRACTED])

@@ -136,15 +136,15 @@ def test_candidate_lanes_reads_lanes_ahead_only_for_vehicles_that_can_reach_them
     speed = np.array([10.0, 10.0, 0.0, 0.0])
     # row 0 far from the end of lane 0: its edge only; row 2 pending on lane 3
     pos = np.array([50.0, 10.0, 0.0, 0.0])
-    got, kept = candidate_lanes(active, pending, lane, pos, speed, 0.1, length, near0, near,
-                                sib0, sib, mark, keep, no_cache)
-    assert got.tolist() == [0, 1, 3] and kept.tolist() == []
+    lanes, got = candidate_lanes(active, pending, lane, pos, speed, 0.1, length, near0, near,
+                                 sib0, sib, mark, keep, no_cache)
+    assert lanes[got].tolist() == [0, 1, 3] and lanes.tolist() == [0, 1, 3]
     assert not mark.any() and not keep.any()
     # row 0 within reach of the end (its step of 1 m plus the margin): the lane ahead too
     pos[0] = 100.0 - 1.0 - CROSS_MARGIN + 1e-9
-    got, kept = candidate_lanes(active, pending, lane, pos, speed, 0.1, length, near0, near,
-                                sib0, sib, mark, keep, no_cache)
-    assert got.tolist() == [0, 1, 2, 3]
+    lanes, got = candidate_lanes(active, pending, lane, pos, speed, 0.1, length, near0, near,
+                                 sib0, sib, mark, keep, no_cache)
+    assert lanes[got].tolist() == [0, 1, 2, 3] and lanes.tolist() == [0, 1, 2, 3]
 
 
 def test_candidate_lanes_keep_the_list_of_a_single_lane_nobody_can_enter_or_leave():
@@ -165,17 +165,17 @@ def test_candidate_lanes_keep_the_list_of_a_single_lane_nobody_can_enter_or_leav
     # edge: read (a lane change may come); row 2 on lane 2, the only lane of its edge, too
     lane = np.array([0, 3, 2])
     pos = np.array([50.0, 10.0, 5.0])
-    got, kept = candidate_lanes(active, pending, lane, pos, speed, 0.1, length, near0, near,
-                                sib0, sib, mark, keep, cache_ok)
-    assert got.tolist() == [0, 1] and kept.tolist() == [2, 3]
+    lanes, got = candidate_lanes(active, pending, lane, pos, speed, 0.1, length, near0, near,
+                                 sib0, sib, mark, keep, cache_ok)
+    assert lanes[got].tolist() == [0, 1] and lanes.tolist() == [0, 1, 2, 3]  # 2, 3 kept
     assert not mark.any() and not keep.any()
     # no list of lane 3 from the last step: read
     cache_ok[3] = False
-    got, kept = candidate_lanes(active, pending, lane, pos, speed, 0.1, length, near0, near,
-                                sib0, sib, mark, keep, cache_ok)
-    assert got.tolist() == [0, 1, 3] and kept.tolist() == [2]
+    lanes, got = candidate_lanes(active, pending, lane, pos, speed, 0.1, length, near0, near,
+                                 sib0, sib, mark, keep, cache_ok)
+    assert lanes[got].tolist() == [0, 1, 3] and lanes.tolist() == [0, 1, 2, 3]  # 2 kept
     # row 0 can reach the end of lane 0: lane 2 ahead is read, not kept
     pos[0] = 99.5
-    got, kept = candidate_lanes(active, pending, lane, pos, speed, 0.1, length, near0, near,
-                                sib0, sib, mark, keep, cache_ok)
-    assert got.tolist() == [0, 1, 2, 3] and kept.tolist() == []
+    lanes, got = candidate_lanes(active, pending, lane, pos, speed, 0.1, length, near0, near,
+                                 sib0, sib, mark, keep, cache_ok)
+    assert lanes[got].tolist() == [0, 1, 2, 3] and lanes.tolist() == [0, 1, 2, 3]

@@ -233,6 +233,19 @@ class DriverParams:
     on the way instead of meeting the end as a standing obstacle, to which IDM's interaction
     term overreacts (ours, measured on ramp / motorway_ramp / highway, 100 vehicles, 300 s, 3
     seeds: collisions 10 -> 4, 1 -> 0, 4 -> 2; false CAMP warnings fewer on 8 of 9 runs)"""
+    lane_change_follow: bool = False
+    """a driver whose lane ends ahead and whose lane change (SUMO's lane changer, strategic and
+    urgent) is blocked by the leader on the target lane follows that leader, to fall in behind
+    it, when it can come down to its speed within the gap at beta (SUMO LC2013's informLeader
+    and patchSpeed, Erdmann 2014: in dil cosim's setSpeed overrides SUMO's own speed advice).
+    Off by default: measured on the six road networks it changes collisions only within the
+    seeds' noise and leaves the lane-end queues as they are (docs/road.md)"""
+    lane_change_yield: bool = False
+    """the follower on the target lane that blocks such a change perceives the changer as a
+    leader and opens the gap, when it need not slow down by more than its beta x 1 s and can
+    come down to the changer's speed within the gap at beta (LC2013's informFollower,
+    HELP_DECEL_FACTOR 1; cooperative merging). Off by default: it shortens the lane-end
+    queues but stops through traffic, which drivers 1.4 s late run into (docs/road.md)"""
     lane_end_margin: float = 1.0
     """s, a lane end (the vehicle must change lanes to follow its route) is perceived once it is
     within reaction_time + this margin of travel plus the comfortable stopping distance

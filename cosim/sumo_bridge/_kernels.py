@@ -242,8 +242,9 @@ CROSS_MARGIN = 1.0  # m: a vehicle this near its lane's end after the step may b
 @njit(cache=True)
 def candidate_lanes(active, pending, lane, pos, speed, ts, lane_length, near0, near, sib0, sib,
                     mark, keep, cache_ok):
-    """The lanes to read from SUMO now and the lanes whose list of the last read still holds
-    (:func:`cosim.sumo_bridge.geometry.lane_neighbourhood`), sorted int64 each.
+    """``(lanes, read)``: the lanes to list now, sorted (int64), and which of them to read
+    from SUMO (bool, aligned; the others' lists of the last read still hold;
+    :func:`cosim.sumo_bridge.geometry.lane_neighbourhood`).
 
     For a vehicle that was on lane l at the last read and whose commanded ``speed`` x ``ts``
     cannot take it within ``CROSS_MARGIN`` of the lane's end: l and its edge's other lanes (a
@@ -267,20 +268,18 @@ def candidate_lanes(active, pending, lane, pos, speed, ts, lane_length, near0, n
             else:
                 for q in range(sib0[ln], sib0[ln + 1]):
                     mark[sib[q]] = True
-    out = np.flatnonzero(mark)
-    n_kept = 0
-    for q in range(keep.size):
-        if keep[q]:
-            if not mark[q]:
-                n_kept += 1
-            else:
-                keep[q] = False
-    kept = np.empty(n_kept, np.int64)
+    n_all = 0
+    for q in range(mark.size):
+        if mark[q] or keep[q]:
+            n_all += 1
+    lanes = np.empty(n_all, np.int64)
+    read = np.empty(n_all, np.bool_)
     j = 0
-    for q in range(keep.size):
-        if keep[q]:
-            kept[j] = q
+    for q in range(mark.size):
+        if mark[q] or keep[q]:
+            lanes[j] = q
+            read[j] = mark[q]
             j += 1
-            keep[q] = False
-    mark[out] = False
-    return out, kept
+        mark[q] = False
+        keep[q] = False
+    return lanes, read

@@ -123,7 +123,8 @@ def road_step(t, active, wrecked, lane, pos, speed, accel, gap, leader_speed, le
               beta, tau, alpha, s0, v0_base, v0_out, route, rlen, ri, rf, lane_internal, lane_length,
               lane_speed, lane_edge, edge_lane0, lane_link0, link_to_lane, link_to_edge,
               link_via_len, link_via_speed, link_sig_pos, link_state, foe0, foes, int_link,
-              int_rest, int_to_lane, sig, arr, occ, par, out_gap, out_vl, present):
+              int_rest, int_to_lane, sig, arr, occ, par, lc_gap, lc_vl, end_ahead, out_gap,
+              out_vl, present):
     """Obstacles and speed limits of every row, in place.
 
     Writes ``out_gap``, ``out_vl``, ``present`` (the view the driver perceives: the leader, or
@@ -132,7 +133,10 @@ def road_step(t, active, wrecked, lane, pos, speed, accel, gap, leader_speed, le
     speed: ``v0_base`` scaled by the speed it may drive here over the reference limit);
     updates the per-row state ``ri`` / ``rf`` (route index, yellow decisions, commitments,
     crossings on red and failures to yield with their times). ``arr`` (4, K) and ``occ`` (K,)
-    are scratch.
+    are scratch. ``lc_gap``, ``lc_vl``: the lane-change partner of each row
+    (:meth:`cosim.sumo_bridge.road.RoadPerception.read_lane_changes`; inf: none), perceived
+    when the driver can come down to its speed within the gap at beta and it binds more;
+    ``end_ahead`` is written: a lane end on the row's route within the lookahead.
     """
     n = active.size
     n_links = occ.size
@@ -207,6 +211,7 @@ def road_step(t, active, wrecked, lane, pos, speed, accel, gap, leader_speed, le
         out_gap[i] = g0
         out_vl[i] = leader_speed[i]
         present[i] = leader[i] >= 0
+        end_ahead[i] = False
         if not active[i] or wrecked[i] or lane[i] < 0:
             continue
         L = lane[i]
@@ -255,6 +260,7 @@ def road_step(t, active, wrecked, lane, pos, speed, accel, gap, leader_speed, le
             nxt = route[i, j + 1]
             k = _find_link(cur, nxt, lane_link0, link_to_edge)
             if k < 0:
+                end_ahead[i] = True  # SUMO's lane changer may ask this driver to adapt
                 # the lane ends for this route (the vehicle is on it, or enters it through the
                 # next junction): an obstacle there until SUMO's lane change has moved the
                 # vehicle, seen once within the reaction distance plus the comfortable stopping
@@ -342,6 +348,19 @@ def road_step(t, active, wrecked, lane, pos, speed, accel, gap, leader_speed, le
             out_gap[i] = obs
             out_vl[i] = 0.0
             present[i] = True
+        # the lane change's partner (SUMO LC2013's informLeader / informFollower): followed
+        # like a leader when the driver can come down to its speed within the gap over s0 at
+        # beta (a speed advice beyond the vType's decel is ignored in LC2013's patchSpeed)
+        lg = lc_gap[i]
+        if lg < inf:
+            vn = lc_vl[i]
+            room = lg - s0[i]
+            if room > 0.0 and (v <= vn or (v - vn) * (v - vn) <= 2.0 * beta[i] * room) and \
+                    _more_binding(lg, vn, out_gap[i], out_vl[i], v, s0[i], tau[i], alpha[i],
+                                  beta[i]):
+                out_gap[i] = lg
+                out_vl[i] = vn
+                present[i] = True
 
 
 @njit(cache=True, inline="always")
@@ -369,7 +388,8 @@ def front_leaders(rows, lanes, counts, pos, veh_length, min_gap, lane_length, la
     to be asked of SUMO: while a vehicle is on (or its back still in) a link near one on the
     walk (``conf``: its foes, links from or into the same edges: getLeader reports such
     vehicles when they are ahead of the conflict), where the lane has no single link to the
-    route's next edge (SUMO's best-lane continuation decides), off its known route. Where
+    route's next edge (SUMO's best-lane continuation decides), off its known route, and where
+    the walked gap is negative (an overlap: SUMO reports its own figure, e.g. 0). Where
     SUMO stops at a closed link (red, or a foe it must yield to), this walk goes on: the
     driver sees a car beyond a red light (the road perception's stop line binds first).
 
@@ -475,6 +495,8 @@ def front_leaders(rows, lanes, counts, pos, veh_length, min_gap, lane_length, la
                 seen += lane_length[nl]
                 cur = nl
                 j += 1
+        if ok and lead >= 0 and gap < 0.0:
+            ok = False  # overlapping (a contact): SUMO's own gap for it
         if ok:
             f_leader[b] = lead
             f_gap[b] = gap if lead >= 0 else -1.0

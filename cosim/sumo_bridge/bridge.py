@@ -24,7 +24,6 @@ from __future__ import annotations
 import contextlib
 import os
 from dataclasses import dataclass
-from itertools import chain, compress
 from pathlib import Path
 
 import numpy as np
@@ -447,32 +446,50 @@ class SumoBridge:
         raw = getattr(getattr(self.api, "_libsumo", None), f"vehicle_{name}", None)
         return raw if raw is not None else getattr(self.v, name)
 
-    def _scan(self, which: np.ndarray, kept: np.ndarray | None = None
+    def _scan(self, which: np.ndarray, read: np.ndarray | None = None
               ) -> tuple[list[str], np.ndarray, np.ndarray, list[str]]:
-        """Lanes ``which`` (int64 lane indices, sorted) read from SUMO, and ``kept`` (sorted)
-        taken from the last read: the vehicle ids lane by lane (back to front), the occupied
-        lanes and how many each holds (int64 arrays) and their front vehicles. One
-        ``getLastStepVehicleIDs`` a lane read, iterated in C (map, compress, chain); every lane
-        listed becomes the cache of the next step's read."""
+        """Lanes ``which`` (int64 lane indices, sorted) listed: the vehicle ids lane by lane
+        (back to front), the occupied lanes and how many each holds (int64 arrays) and their
+        front vehicles. ``read`` (bool, aligned with ``which``; None: all) marks the lanes read
+        from SUMO (one ``getLastStepVehicleIDs`` each); the others' lists are those of the
+        last read (:attr:`_lists`, valid where :attr:`_cache_ok`). In a sparse read every lane
+        listed becomes the cache of the next step's read. (A plain loop: for the few dozen
+        lanes of a step it beats numpy's per-call overhead, measured.)"""
+        get_ids = self._get_lane_ids
+        lane_ids = self._lane_ids
+        all_ids: list[str] = []
+        nonempty: list[int] = []
+        counts: list[int] = []
+        fronts: list[str] = []
         w = which.tolist()
-        lists = list(map(self._get_lane_ids, map(self._lane_ids.__getitem__, w)))
-        cache = self._lists
-        list(map(cache.__setitem__, w, lists))
-        if kept is not None and kept.size:
-            self.lanes_kept += kept.size
-            both = np.concatenate([which, kept])
-            order = np.argsort(both, kind="stable").tolist()
-            lists += map(cache.__getitem__, kept.tolist())
-            lists = list(map(lists.__getitem__, order))
-            which = both[order]
-        ok = self._cache_ok
-        ok[:] = False
-        ok[which] = True
-        n = np.fromiter(map(len, lists), np.int64, len(lists))
-        occupied = list(compress(lists, lists))
-        nz = n > 0
-        return (list(chain.from_iterable(occupied)), which[nz], n[nz],
-                [ids[-1] for ids in occupied])
+        if not self.sparse_read:
+            for li in w:
+                ids = get_ids(lane_ids[li])
+                if ids:
+                    all_ids.extend(ids)
+                    nonempty.append(li)
+                    counts.append(len(ids))
+                    fronts.append(ids[-1])
+        else:
+            cache = self._lists
+            fresh = [True] * len(w) if read is None else read.tolist()
+            kept = 0
+            for li, f in zip(w, fresh):
+                if f:
+                    ids = cache[li] = get_ids(lane_ids[li])
+                else:
+                    ids = cache[li]
+                    kept += 1
+                if ids:
+                    all_ids.extend(ids)
+                    nonempty.append(li)
+                    counts.append(len(ids))
+                    fronts.append(ids[-1])
+            self.lanes_kept += kept
+            ok = self._cache_ok
+            ok[:] = False
+            ok[which] = True
+        return all_ids, np.array(nonempty, np.int64), np.array(counts, np.int64), fronts
 
     def read(self):
         """One pull's readings from SUMO: ``(rows, lanes, counts, pos, speed, front_leader,
@@ -490,11 +507,11 @@ class SumoBridge:
             if self._near is None:
                 self._near = lane_neighbourhood(self.net_file, self.lane_index)
             st = self.state
-            which, kept = _k.candidate_lanes(st.active, st.pending, st.lane, st.pos, st.speed,
-                                             self._ts, self.lanes.length, *self._near,
-                                             self._mark, self._keep,
-                                             self._cache_ok if self.keep_lanes else self._no_cache)
-            all_ids, lanes, n_in, fronts = scan(which, kept)
+            which, to_read = _k.candidate_lanes(
+                st.active, st.pending, st.lane, st.pos, st.speed, self._ts, self.lanes.length,
+                *self._near, self._mark, self._keep,
+                self._cache_ok if self.keep_lanes else self._no_cache)
+            all_ids, lanes, n_in, fronts = scan(which, to_read)
             if len(all_ids) != self._id_count():
                 # a vehicle outside the neighbourhood or listed twice (never seen in the
                 # tests): every lane
@@ -792,7 +809,9 @@ class SumoBridge:
         "api", "v", "sim", "_get_pos", "_get_speed", "_get_leader", "raw_set_speed",
         "_get_lane_ids", "_id_count",
         # static tables of the network (read once; nothing changes them)
-        "lanes", "lane_index", "succ", "_lane_ids", "drive_lanes", "_near",
+        "lanes", "lane_index", "succ", "_lane_ids", "drive_lanes", "_near", "_every_lane",
+        # scratch, and the lane lists of the last read (a loaded state drops them: _cache_ok)
+        "_mark", "_keep", "_no_cache", "_lists",
     )
     """What :meth:`snapshot` leaves out of the bridge's ``__dict__`` (everything else, arrays
     added later included, is captured generically by :mod:`cosim.snapshot`)."""

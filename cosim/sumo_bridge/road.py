@@ -51,6 +51,13 @@ from cosim.sumo_bridge import _road as _r
 YIELD_STATES = "mgoZs=w"
 """link characters on which a driver yields (``w``: SUMO's 'allway' right-before-left)"""
 
+# SUMO's LaneChangeAction bits (utils/common/SUMOVehicleClass... LaneChangeAction in
+# SUMOTraCI / libsumo's getLaneChangeState)
+LCA_LEFT, LCA_RIGHT, LCA_STRATEGIC, LCA_URGENT = 2, 4, 8, 256
+LCA_BLOCKED_LEFT_LEADER, LCA_BLOCKED_LEFT_FOLLOWER = 512, 1024
+LCA_BLOCKED_RIGHT_LEADER, LCA_BLOCKED_RIGHT_FOLLOWER = 2048, 4096
+LC_NEED = LCA_STRATEGIC | LCA_URGENT
+
 
 def _is_static(trafficlight, tid: str) -> bool:
     """Whether light ``tid`` runs a fixed-time program (its state changes only at the switch
@@ -297,10 +304,16 @@ class RoadPerception:
     bridge tells it every route it gives a vehicle (:meth:`set_route`).
     """
 
+    # libsumo's bindings, static tables and scratch: not state (cosim.snapshot); the signal
+    # cache is captured and dropped by a loaded SUMO state (bridge.state_epoch)
+    _snapshot_exclude = ("_get_state", "_get_next", "_lc_api", "_lead_buf", "_lead_static",
+                         "_static", "_sig_off", "_lc_lane")
+
     def __init__(self, bridge, table: RoadTable, *, ref_limit: float, reaction_time: float,
                  dilemma_decel: float, yield_timegap: float, yield_accel: float,
                  limit_decel_factor: float, lane_end_margin: float, stop_speed: float,
                  brake_buildup: float, lane_end_speed: bool = True,
+                 lane_change_follow: bool = False, lane_change_yield: bool = False,
                  v0_base: np.ndarray, driver_rows: tuple, v0_out: np.ndarray):
         n = bridge.n
         self.bridge = bridge
@@ -340,6 +353,15 @@ class RoadPerception:
         self._lead_buf = None
         self.verify_signals = False  # tests: read every light every step and compare
         self._end_since = np.full(n, np.inf)  # s, since when a row stands at its lane end
+        # the lane change's partner each row perceives (read_lane_changes; inf: none), and the
+        # rows with a lane end on their route ahead (written by road_step)
+        self.lane_change_follow = lane_change_follow
+        self.lane_change_yield = lane_change_yield
+        self.lc_gap = np.full(n, np.inf)
+        self.lc_vl = np.zeros(n)
+        self.end_ahead = np.zeros(n, bool)
+        self._lc_api = None
+        self._lc_lane = np.full(n, -1, np.int64)
         bridge.road = self
         for row, edges in bridge.routes.items():
             self.set_route(row, edges)
@@ -424,6 +446,83 @@ class RoadPerception:
                                      f"from SUMO's {every!r}")
         return sig
 
+    def read_lane_changes(self, read: tuple | None = None) -> None:
+        """The speed requests of SUMO's lane changer, as partners the drivers perceive, into
+        :attr:`lc_gap` / :attr:`lc_vl` (SUMO LC2013, Erdmann 2014: informLeader and
+        informFollower; in dil they reach SUMO's own speed only as advice that cosim's setSpeed
+        overrides). For a row with a lane end ahead whose strategic, urgent change is blocked:
+        by the leader on the target lane, it follows that leader (to fall in behind it); by the
+        follower there, that follower perceives it as a leader (to open the gap). road_step
+        takes a partner only if it binds more than the leader or obstacle, and only when the
+        driver can come down to its speed within the gap at beta. One ``getLaneChangeState``
+        per direction and row with a lane end ahead, one neighbour query per blocked change."""
+        gap, vl = self.lc_gap, self.lc_vl
+        gap.fill(np.inf)
+        if not (self.lane_change_follow or self.lane_change_yield):
+            return
+        b = self.bridge
+        st = b.state
+        rows = np.flatnonzero(self.end_ahead & st.active & ~st.wrecked)
+        if rows.size == 0:
+            return
+        lane_of = st.lane
+        if read is not None:  # (rows, lanes, counts) of this step's read, not yet in the state
+            r_rows, r_lanes, r_counts = read
+            lane_of = self._lc_lane
+            lane_of.fill(-1)
+            lane_of[r_rows] = np.repeat(r_lanes, r_counts)
+        if self._lc_api is None:
+            v = b.api.vehicle
+            raw = getattr(b.api, "_libsumo", None)
+            state = getattr(raw, "vehicle_getLaneChangeState", None) or v.getLaneChangeState
+            self._lc_api = (state, {1: v.getLeftLeaders, -1: v.getRightLeaders},
+                            {1: v.getLeftFollowers, -1: v.getRightFollowers})
+        get_state, leaders, followers = self._lc_api
+        T = self.table
+        internal = b.lanes.internal
+        in_edge = b.lanes.index_in_edge
+        row_of = b.row_of
+        for i in rows.tolist():
+            L = int(lane_of[i])
+            if L < 0 or internal[L]:
+                continue
+            e = b.lane_edge[L]
+            n_l = T.edge_lane0[e + 1] - T.edge_lane0[e]
+            if n_l < 2:
+                continue
+            vid = b.ids[i]
+            idx = in_edge[L]
+            for d in (-1, 1):
+                if not 0 <= idx + d < n_l:
+                    continue
+                s = get_state(vid, d)[0]
+                if (s & LC_NEED) != LC_NEED or not s & (LCA_LEFT if d > 0 else LCA_RIGHT):
+                    continue
+                if self.lane_change_follow and \
+                        s & (LCA_BLOCKED_LEFT_LEADER if d > 0 else LCA_BLOCKED_RIGHT_LEADER):
+                    nb = leaders[d](vid, True)
+                    if nb:
+                        nid, g = nb[0]
+                        g += b.min_gap[i]  # SUMO's gap excludes the follower's minGap
+                        j = row_of.get(nid)
+                        if 0.0 < g < gap[i]:
+                            gap[i] = g
+                            vl[i] = st.speed[j] if j is not None else b.v.getSpeed(nid)
+                if self.lane_change_yield and \
+                        s & (LCA_BLOCKED_LEFT_FOLLOWER if d > 0 else LCA_BLOCKED_RIGHT_FOLLOWER):
+                    nb = followers[d](vid, True)
+                    if nb:
+                        fid, g = nb[0]
+                        j = row_of.get(fid)
+                        # LC2013's informFollower asks for help of at most the follower's
+                        # decel for one second (HELP_DECEL_FACTOR 1): a follower that would
+                        # have to slow down more lets the changer wait
+                        if j is not None and st.speed[j] - st.speed[i] <= self.beta[j] * 1.0:
+                            g += b.min_gap[j]
+                            if 0.0 < g < gap[j]:  # (beside it: no gap to open behind it)
+                                gap[j] = g
+                                vl[j] = st.speed[i]
+
     def kernel_state(self) -> dict:
         """The road's arrays by road_step's parameter names (after the fleet's block;
         :mod:`cosim.kernel_state`)."""
@@ -440,7 +539,8 @@ class RoadPerception:
                 "link_sig_pos": T.link_sig_pos, "link_state": T.link_state, "foe0": T.foe0,
                 "foes": T.foes, "int_link": T.int_link, "int_rest": T.int_rest,
                 "int_to_lane": T.int_to_lane, "sig": self.sig, "arr": self._arr,
-                "occ": self._occ, "par": self.par, "out_gap": self.gap,
+                "occ": self._occ, "par": self.par, "lc_gap": self.lc_gap, "lc_vl": self.lc_vl,
+                "end_ahead": self.end_ahead, "out_gap": self.gap,
                 "out_vl": self.leader_speed, "present": self.present}
 
     def kernel_args(self) -> tuple:
@@ -455,6 +555,7 @@ class RoadPerception:
         inside :func:`cosim.engine_kernel.dil_step_road`)."""
         st = self.bridge.state
         self.read_signals()
+        self.read_lane_changes()
         _r.road_step(t, st.active, st.wrecked, st.lane, st.pos, speed, accel, st.gap, st.leader_speed,
                      st.leader, self.bridge.veh_length, *self.kernel_args())
         return self.gap, self.leader_speed, self.present

@@ -307,3 +307,38 @@ def test_sparse_lane_read_equals_reading_every_lane(net):
     assert out[0][0] == out[1][0]
     for a, b in zip(out[0][1:], out[1][1:]):
         np.testing.assert_array_equal(a, b)
+
+
+def test_lane_change_partners_are_perceived_only_when_asked_for():
+    """driver.lane_change_follow / lane_change_yield (off by default): on ramp, where lane
+    ends force changes, drivers with a blocked change perceive the target lane's leader
+    (follow) and blocking followers the changer (yield); off, nobody does. The fused and the
+    staged steps agree bit for bit with both on."""
+    path = wheel_net("game/ramp/ramp.net.xml")
+    seen = {}
+    for on in (False, True):
+        extra = {"driver.lane_change_follow": on, "driver.lane_change_yield": on}
+        eng = Engine(scenario(path, duration=80.0, vehicles=100, **extra))
+        road = eng.road
+        hits = [0]
+        read = road.read_lane_changes
+
+        def counted(this_read=None, _read=read, _road=road, _hits=hits):
+            _read(this_read)
+            _hits[0] += int(np.isfinite(_road.lc_gap).sum())
+
+        road.read_lane_changes = counted
+        res = eng.run()
+        seen[on] = hits[0]
+        if on:
+            out = []
+            for fused in (True, False):
+                e2 = Engine(scenario(path, duration=60.0, vehicles=100, **extra))
+                e2.fused = fused
+                r2 = e2.run()
+                out.append((r2.collisions.to_dict("list"), e2.dyn.speed.copy()))
+            assert out[0][0] == out[1][0]
+            np.testing.assert_array_equal(out[0][1], out[1][1])
+        assert res.complete
+    assert seen[False] == 0
+    assert seen[True] > 20  # row-steps with a partner perceived
