@@ -118,15 +118,18 @@ def test_any_true():
     assert k.any_true(a)
 
 
+def _four_lanes():
+    """Neighbourhood tables of 4 lanes: 0 and 1 one edge (siblings), 2 the lane after them,
+    3 unrelated (its edge's only lane); and the lanes' lengths (m)."""
+    return (np.array([0, 3, 6, 7, 8]), np.array([0, 1, 2, 0, 1, 2, 2, 3]),
+            np.array([0, 2, 4, 5, 6]), np.array([0, 1, 0, 1, 2, 3]),
+            np.array([100.0, 100.0, 50.0, 80.0]))
+
+
 def test_candidate_lanes_reads_lanes_ahead_only_for_vehicles_that_can_reach_them():
-    # lanes: 0 and 1 one edge (siblings), 2 the lane after them, 3 unrelated (its edge's only)
     from cosim.sumo_bridge._kernels import CROSS_MARGIN, candidate_lanes
 
-    near0 = np.array([0, 3, 6, 7, 8])
-    near = np.array([0, 1, 2, 0, 1, 2, 2, 3])
-    sib0 = np.array([0, 2, 4, 5, 6])
-    sib = np.array([0, 1, 0, 1, 2, 3])
-    length = np.array([100.0, 100.0, 50.0, 80.0])
+    near0, near, sib0, sib, length = _four_lanes()
     mark = np.zeros(4, bool)
     keep = np.zeros(4, bool)
     no_cache = np.zeros(4, bool)
@@ -150,11 +153,7 @@ def test_candidate_lanes_reads_lanes_ahead_only_for_vehicles_that_can_reach_them
 def test_candidate_lanes_keep_the_list_of_a_single_lane_nobody_can_enter_or_leave():
     from cosim.sumo_bridge._kernels import candidate_lanes
 
-    near0 = np.array([0, 3, 6, 7, 8])
-    near = np.array([0, 1, 2, 0, 1, 2, 2, 3])
-    sib0 = np.array([0, 2, 4, 5, 6])
-    sib = np.array([0, 1, 0, 1, 2, 3])
-    length = np.array([100.0, 100.0, 50.0, 80.0])
+    near0, near, sib0, sib, length = _four_lanes()
     mark = np.zeros(4, bool)
     keep = np.zeros(4, bool)
     cache_ok = np.ones(4, bool)
