@@ -371,6 +371,13 @@ def _near_occupied(k, conf0, conf, link_occ):
     return False
 
 
+@njit(cache=True, inline="always")
+def _back(q, rows, pos, veh_length):
+    """m: lane position of the back of the vehicle at read index ``q`` (negative: still on the
+    lane before)."""
+    return pos[q] - veh_length[rows[q]]
+
+
 @njit(cache=True)
 def front_leaders(rows, lanes, counts, pos, veh_length, min_gap, lane_length, lane_internal,
                   lane_edge, route, rlen, ri_idx, lane_link0, link_to_lane, link_to_edge,
@@ -409,7 +416,7 @@ def front_leaders(rows, lanes, counts, pos, veh_length, min_gap, lane_length, la
                     link_occ[k] = True
                 else:
                     unknown = True
-            elif pos[q] - veh_length[rows[q]] < 0.0:  # its back is still in the junction
+            elif _back(q, rows, pos, veh_length) < 0.0:  # its back is still in the junction
                 for z in range(lane_in0[L], lane_in0[L + 1]):
                     link_occ[lane_in[z]] = True
         start += counts[b]
@@ -439,7 +446,7 @@ def front_leaders(rows, lanes, counts, pos, veh_length, min_gap, lane_length, la
                         if first[ln] >= 0:
                             q = first[ln]
                             lead = rows[q]
-                            gap = seen + (pos[q] - veh_length[lead]) - mg
+                            gap = seen + _back(q, rows, pos, veh_length) - mg
                         else:
                             seen += lane_length[ln]
                     if ln == A:
@@ -448,7 +455,7 @@ def front_leaders(rows, lanes, counts, pos, veh_length, min_gap, lane_length, la
                 if lead < 0 and first[cur] >= 0:
                     q = first[cur]
                     lead = rows[q]
-                    gap = seen + (pos[q] - veh_length[lead]) - mg
+                    gap = seen + _back(q, rows, pos, veh_length) - mg
                 seen += lane_length[cur]
         if ok and lead < 0:
             e = lane_edge[cur]
@@ -458,7 +465,7 @@ def front_leaders(rows, lanes, counts, pos, veh_length, min_gap, lane_length, la
                     break
             if j < 0:
                 ok = False
-        if ok and lead < 0 and j >= 0:
+        if ok and lead < 0:  # (ok: j is the route index of cur's edge)
             while True:
                 beyond = seen > lookahead
                 if j + 1 >= m:
@@ -477,7 +484,7 @@ def front_leaders(rows, lanes, counts, pos, veh_length, min_gap, lane_length, la
                     if first[ln] >= 0:
                         q = first[ln]
                         lead = rows[q]
-                        gap = seen + (pos[q] - veh_length[lead]) - mg
+                        gap = seen + _back(q, rows, pos, veh_length) - mg
                         break
                     seen += lane_length[ln]
                 if lead >= 0:
@@ -485,7 +492,7 @@ def front_leaders(rows, lanes, counts, pos, veh_length, min_gap, lane_length, la
                 nl = link_to_lane[k]
                 if first[nl] >= 0:
                     q = first[nl]
-                    back = pos[q] - veh_length[rows[q]]
+                    back = _back(q, rows, pos, veh_length)
                     if not beyond or (back < 0.0 and link_via0[k + 1] > link_via0[k]):
                         lead = rows[q]
                         gap = seen + back - mg

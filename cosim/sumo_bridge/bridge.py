@@ -188,9 +188,7 @@ class SumoBridge:
         # each lane's vehicle ids at the last read, valid where _cache_ok (taken last step)
         self._lists: list = [()] * len(self._lane_ids)
         self._cache_ok = np.zeros(len(self._lane_ids), bool)
-        self._no_cache = np.zeros(len(self._lane_ids), bool)
         self.lanes_kept = 0  # lane lists taken from the last read instead of SUMO
-        self.keep_lanes = True  # (A/B switch: False reads every candidate lane)
         edge_code = {e: i for i, e in enumerate(dict.fromkeys(self.lanes.edge))}
         self.edge_code = edge_code  # edge id -> code (lanes of an edge are contiguous)
         self.lane_edge = np.array([edge_code[e] for e in self.lanes.edge], np.int64)
@@ -457,35 +455,29 @@ class SumoBridge:
         lanes of a step it beats numpy's per-call overhead, measured.)"""
         get_ids = self._get_lane_ids
         lane_ids = self._lane_ids
+        w = which.tolist()
+        cache = self._lists
+        sparse = self.sparse_read
+        fresh = read.tolist() if read is not None else None
         all_ids: list[str] = []
         nonempty: list[int] = []
         counts: list[int] = []
         fronts: list[str] = []
-        w = which.tolist()
-        if not self.sparse_read:
-            for li in w:
+        for q, li in enumerate(w):
+            if fresh is None or fresh[q]:
                 ids = get_ids(lane_ids[li])
-                if ids:
-                    all_ids.extend(ids)
-                    nonempty.append(li)
-                    counts.append(len(ids))
-                    fronts.append(ids[-1])
-        else:
-            cache = self._lists
-            fresh = [True] * len(w) if read is None else read.tolist()
-            kept = 0
-            for li, f in zip(w, fresh):
-                if f:
-                    ids = cache[li] = get_ids(lane_ids[li])
-                else:
-                    ids = cache[li]
-                    kept += 1
-                if ids:
-                    all_ids.extend(ids)
-                    nonempty.append(li)
-                    counts.append(len(ids))
-                    fronts.append(ids[-1])
-            self.lanes_kept += kept
+                if sparse:
+                    cache[li] = ids
+            else:
+                ids = cache[li]
+            if ids:
+                all_ids.extend(ids)
+                nonempty.append(li)
+                counts.append(len(ids))
+                fronts.append(ids[-1])
+        if sparse:
+            if fresh is not None:
+                self.lanes_kept += len(w) - int(read.sum())
             ok = self._cache_ok
             ok[:] = False
             ok[which] = True
@@ -509,8 +501,7 @@ class SumoBridge:
             st = self.state
             which, to_read = _k.candidate_lanes(
                 st.active, st.pending, st.lane, st.pos, st.speed, self._ts, self.lanes.length,
-                *self._near, self._mark, self._keep,
-                self._cache_ok if self.keep_lanes else self._no_cache)
+                *self._near, self._mark, self._keep, self._cache_ok)
             all_ids, lanes, n_in, fronts = scan(which, to_read)
             if len(all_ids) != self._id_count():
                 # a vehicle outside the neighbourhood or listed twice (never seen in the
@@ -521,7 +512,7 @@ class SumoBridge:
             all_ids, lanes, n_in, fronts = scan(self._every_lane)
         if self.sparse_read and self.verify_sparse:
             # lane by lane, in order: what every lane read from SUMO holds
-            every = {li: list(get_ids(lid)) for li, lid in enumerate(lane_ids) if get_ids(lid)}
+            every = {li: list(ids) for li, lid in enumerate(lane_ids) if (ids := get_ids(lid))}
             got, q = {}, 0
             for li, c in zip(lanes.tolist(), n_in.tolist()):
                 got[li] = all_ids[q:q + c]
@@ -811,7 +802,7 @@ class SumoBridge:
         # static tables of the network (read once; nothing changes them)
         "lanes", "lane_index", "succ", "_lane_ids", "drive_lanes", "_near", "_every_lane",
         # scratch, and the lane lists of the last read (a loaded state drops them: _cache_ok)
-        "_mark", "_keep", "_no_cache", "_lists",
+        "_mark", "_keep", "_lists",
     )
     """What :meth:`snapshot` leaves out of the bridge's ``__dict__`` (everything else, arrays
     added later included, is captured generically by :mod:`cosim.snapshot`)."""

@@ -350,7 +350,14 @@ class RoadPerception:
         self.leader_speed = np.full(n, np.nan)
         self.present = np.zeros(n, bool)
         self._get_state = None
-        self._lead_buf = None
+        # front_leaders' scratch (first vehicle of each lane, occupied links, fronts to ask)
+        # and its static tables
+        n_lanes = bridge.lanes.length.size
+        self._lead_buf = (np.full(n_lanes, -1, np.int64), np.zeros(table.link_to_lane.size, bool),
+                          np.empty(n_lanes, np.int64))
+        self._lead_static = (table.lane_link0, table.link_to_lane, table.link_to_edge,
+                             table.link_via0, table.link_via, table.int_link, table.conf0,
+                             table.conf, table.lane_in0, table.lane_in)
         self.verify_signals = False  # tests: read every light every step and compare
         self._end_since = np.full(n, np.inf)  # s, since when a row stands at its lane end
         # the lane change's partner each row perceives (read_lane_changes; inf: none), and the
@@ -385,13 +392,6 @@ class RoadPerception:
         """The lane fronts' leaders from one read (:func:`_road.front_leaders`) into
         ``f_leader``/``f_gap``; returns the indices of ``lanes`` whose front SUMO must be asked
         (getLeader), those entries left unset."""
-        if self._lead_buf is None:
-            T, b = self.table, self.bridge
-            self._lead_buf = (np.full(b.lanes.length.size, -1, np.int64),
-                              np.zeros(T.link_to_lane.size, bool),
-                              np.empty(b.lanes.length.size, np.int64))
-            self._lead_static = (T.lane_link0, T.link_to_lane, T.link_to_edge, T.link_via0,
-                                 T.link_via, T.int_link, T.conf0, T.conf, T.lane_in0, T.lane_in)
         first, link_occ, ask = self._lead_buf
         b = self.bridge
         n = _r.front_leaders(rows, lanes, counts, pos, b.veh_length, b.min_gap,
@@ -428,20 +428,22 @@ class RoadPerception:
             self._epoch = b.state_epoch
             self._sig_next = [-np.inf] * len(tls)
         get, get_next, nxt, off = self._get_state, self._get_next, self._sig_next, self._sig_off
+
+        def state(i: int) -> bytes:  # light i's state string, one character per link
+            m = off[i + 1] - off[i]
+            return get(tls[i]).ljust(m, "O")[:m].encode("ascii")
+
         now = b.t + 0.5 * b.dt  # (a switch at t lands on a step: half a step of rounding)
         sig = self.sig
         for i, tid in enumerate(tls):
             if nxt[i] > now:
                 continue
-            m = off[i + 1] - off[i]
-            sig[off[i]:off[i + 1]] = np.frombuffer(get(tid).ljust(m, "O")[:m].encode("ascii"),
-                                                   np.uint8)
+            sig[off[i]:off[i + 1]] = np.frombuffer(state(i), np.uint8)
             if self._static[i]:
                 nxt[i] = get_next(tid)
         if self.verify_signals:
-            every = "".join([get(t).ljust(off[i + 1] - off[i], "O")[:off[i + 1] - off[i]]
-                             for i, t in enumerate(tls)])
-            if every.encode("ascii") != sig.tobytes():
+            every = b"".join([state(i) for i in range(len(tls))])
+            if every != sig.tobytes():
                 raise AssertionError(f"t = {b.t}: cached signal states {sig.tobytes()!r} differ "
                                      f"from SUMO's {every!r}")
         return sig
