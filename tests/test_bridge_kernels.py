@@ -100,15 +100,45 @@ def test_push_select_sends_changes_and_holds_rows_off_the_road():
     np.testing.assert_array_equal(speed2, [3.0, 4.0])
 
 
-def test_parse_rows_reads_cosim_vehicle_ids():
-    ids = ["d7", "d12.3", "d0", "d149.12", "d5"]
-    out = np.full(8, -9, np.int64)
-    assert k.parse_rows(np.frombuffer("".join(ids).encode(), np.uint8), out) == 5
-    np.testing.assert_array_equal(out[:5], [7, 12, 0, 149, 5])
-    # other formats and a too-short buffer: -1 (the bridge then looks the ids up one by one)
-    assert k.parse_rows(np.frombuffer(b"d1veh2", np.uint8), out) == -1
-    assert k.parse_rows(np.frombuffer(b"d1d2d3", np.uint8), np.empty(2, np.int64)) == -1
-    assert k.parse_rows(np.frombuffer(b"", np.uint8), out) == 0
+def _assemble(lists, which, read, start, count, prev, store=True, cap=16):
+    """assemble_lanes over SUMO-style id lists of the lanes read; returns its outputs."""
+    buf = np.frombuffer(("|".join("".join(ids) for ids in lists) + "|").encode(), np.uint8)
+    out = np.full(cap, -9, np.int64)
+    lanes, counts, fronts = (np.full(8, -9, np.int64) for _ in range(3))
+    m, kk = k.assemble_lanes(buf, np.array(which, np.int64), np.array(read, bool), start, count,
+                             prev, out, lanes, counts, fronts, store)
+    return m, out[:max(m, 0)], lanes[:max(kk, 0)], counts[:max(kk, 0)], fronts[:max(kk, 0)]
+
+
+def test_assemble_lanes_parses_cosim_ids_and_keeps_the_lanes_not_read():
+    start, count = np.zeros(6, np.int64), np.zeros(6, np.int64)
+    # lanes 1, 2, 4 read: ids d<row> and re-insertions d<row>.<generation>; lane 2 empty
+    m, rows, lanes, counts, fronts = _assemble(
+        [["d7", "d12.3"], [], ["d0", "d149.12", "d5"]], [1, 2, 4], [True, True, True],
+        start, count, np.zeros(0, np.int64))
+    assert m == 5
+    np.testing.assert_array_equal(rows, [7, 12, 0, 149, 5])
+    np.testing.assert_array_equal(lanes, [1, 4])
+    np.testing.assert_array_equal(counts, [2, 3])
+    np.testing.assert_array_equal(fronts, [12, 5])
+    np.testing.assert_array_equal(start[[1, 2, 4]], [0, 2, 2])
+    np.testing.assert_array_equal(count[[1, 2, 4]], [2, 0, 3])
+    # next listing: lane 4 kept (its rows from the last one), lanes 1 and 3 read
+    m2, rows2, lanes2, counts2, fronts2 = _assemble(
+        [["d12.3"], ["d8"]], [1, 3, 4], [True, True, False], start, count, rows.copy())
+    assert m2 == 5
+    np.testing.assert_array_equal(rows2, [12, 8, 0, 149, 5])
+    np.testing.assert_array_equal(lanes2, [1, 3, 4])
+    np.testing.assert_array_equal(fronts2, [12, 8, 5])
+    np.testing.assert_array_equal(start[[1, 3, 4]], [0, 1, 2])
+
+
+def test_assemble_lanes_rejects_other_formats_and_a_short_buffer():
+    z = np.zeros(4, np.int64)
+    assert _assemble([["d1", "veh2"]], [0], [True], z.copy(), z.copy(), z)[0] == -1
+    assert _assemble([["d1.x"]], [0], [True], z.copy(), z.copy(), z)[0] == -1
+    assert _assemble([["d1", "d2", "d3"]], [0], [True], z.copy(), z.copy(), z, cap=2)[0] == -1
+    assert _assemble([[]], [0], [True], z.copy(), z.copy(), z)[:1] == (0,)
 
 
 def test_any_true():

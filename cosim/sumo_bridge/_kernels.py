@@ -68,38 +68,82 @@ def pose_into(rows, lanes, pos, length, key, px, py, seg_cos, seg_sin, seg_headi
 
 
 @njit(cache=True)
-def parse_rows(buf, out):
-    """Rows of the vehicles whose SUMO ids are concatenated in ``buf`` (uint8 ASCII).
+def assemble_lanes(buf, which, read, start, count, prev_rows, out_rows, out_lanes, out_counts,
+                   out_fronts, store):
+    """The lane-by-lane listing of lanes ``which`` (sorted int64 lane indices).
 
-    cosim names driver ``r``'s vehicle ``d<r>`` and its re-insertions ``d<r>.<g>``, so in the
-    concatenation each ``d`` starts an id and the digits after it up to a ``.`` or the next
-    ``d`` are the row. Writes the rows in order into ``out`` and returns how many; -1 when a
-    byte is not part of that format or ``out`` is too short. (Parsing the joined ids costs ~2.5 us for 150
-    vehicles; a dict lookup per id ~6-12 us, as SUMO's ids come back as fresh strings to hash.)
-    """
-    c = -1
-    r = 0
-    in_row = False
-    for i in range(buf.size):
-        ch = buf[i]
-        if ch == 100:  # 'd': a new id
-            if c >= 0:
-                out[c] = r
-            c += 1
-            if c >= out.size:
-                return -1
-            r = 0
-            in_row = True
-        elif 48 <= ch <= 57:
-            if in_row:
-                r = r * 10 + (ch - 48)
-        elif ch == 46 and c >= 0:  # '.': the generation follows
-            in_row = False
+    Lanes marked ``read`` (bool, aligned) take their rows from ``buf``: the SUMO ids of each
+    lane read, in order, concatenated and each lane's closed by ``|`` (uint8 ASCII). cosim
+    names driver ``r``'s vehicle ``d<r>`` and its re-insertions ``d<r>.<g>``: each ``d``
+    starts an id and the digits after it up to a ``.``, the next ``d`` or ``|`` are the row
+    (parsing the joined ids beats a dict lookup per id: SUMO's ids come back as fresh strings
+    to hash, 6-12 us for 150 vehicles). The others keep the rows of the last listing,
+    ``prev_rows[start[l]:start[l] + count[l]]``. Writes the rows (back to front, lane by
+    lane) to ``out_rows``, the occupied lanes with their counts to ``out_lanes`` /
+    ``out_counts`` and their front-most rows to ``out_fronts``; with ``store``, ``start`` / ``count`` then point into ``out_rows`` for
+    every lane of ``which`` (the next listing's ``prev_rows``). Returns (rows written,
+    occupied lanes); rows -1 when a byte of ``buf`` is not of that format or ``out_rows`` is
+    too short (``start`` / ``count`` are then not valid)."""
+    m = 0
+    k = 0
+    b = 0
+    nb = buf.size
+    cap = out_rows.size
+    for w in range(which.size):
+        li = which[w]
+        m0 = m
+        if read[w]:
+            r = -1
+            while b < nb:
+                ch = buf[b]
+                b += 1
+                if ch == 124:  # '|': the lane's list ends
+                    break
+                if ch == 100:  # 'd': a new id
+                    if r >= 0:
+                        if m >= cap:
+                            return -1, -1
+                        out_rows[m] = r
+                        m += 1
+                    r = 0
+                elif 48 <= ch <= 57:
+                    if r >= 0:
+                        r = r * 10 + (ch - 48)
+                    else:
+                        return -1, -1
+                elif ch == 46 and r >= 0:  # '.': the generation follows
+                    if m >= cap:
+                        return -1, -1
+                    out_rows[m] = r
+                    m += 1
+                    r = -1
+                    while b < nb and 48 <= buf[b] <= 57:
+                        b += 1
+                else:
+                    return -1, -1
+            if r >= 0:
+                if m >= cap:
+                    return -1, -1
+                out_rows[m] = r
+                m += 1
         else:
-            return -1
-    if c >= 0:
-        out[c] = r
-    return c + 1
+            c = count[li]
+            if m + c > cap:
+                return -1, -1
+            s0 = start[li]
+            for p in range(c):
+                out_rows[m + p] = prev_rows[s0 + p]
+            m += c
+        c = m - m0
+        if store:
+            start[li] = m0
+            count[li] = c
+        if c > 0:
+            out_lanes[k] = li
+            out_counts[k] = c
+            out_fronts[k] = out_rows[m - 1]
+            k += 1
+    return m, k
 
 
 @njit(cache=True)

@@ -185,9 +185,19 @@ class SumoBridge:
         self.sparse_misses = 0  # steps the sparse read fell back to reading every lane
         self._mark = np.zeros(len(self._lane_ids), bool)
         self._keep = np.zeros(len(self._lane_ids), bool)
-        # each lane's vehicle ids at the last read, valid where _cache_ok (taken last step)
-        self._lists: list = [()] * len(self._lane_ids)
-        self._cache_ok = np.zeros(len(self._lane_ids), bool)
+        # the last listing (_scan): each lane's rows at _row_bufs[_buf_i][start:start + count],
+        # valid where _cache_ok (listed last step); two buffers, the new listing and the last
+        n_l = len(self._lane_ids)
+        self._row_bufs = (np.empty(2 * n + 16, np.int64), np.empty(2 * n + 16, np.int64))
+        self._buf_i = 0
+        self._fresh_buf = np.empty(2 * n + 16, np.int64)
+        self._lane_start = np.zeros(n_l, np.int64)
+        self._lane_count = np.zeros(n_l, np.int64)
+        self._lanes_bufs = (np.empty(n_l, np.int64), np.empty(n_l, np.int64))
+        self._counts_bufs = (np.empty(n_l, np.int64), np.empty(n_l, np.int64))
+        self._fronts_buf = np.empty(n_l, np.int64)
+        self._all_read = np.ones(n_l, bool)
+        self._cache_ok = np.zeros(n_l, bool)
         self.lanes_kept = 0  # lane lists taken from the last read instead of SUMO
         edge_code = {e: i for i, e in enumerate(dict.fromkeys(self.lanes.edge))}
         self.edge_code = edge_code  # edge id -> code (lanes of an edge are contiguous)
@@ -201,7 +211,6 @@ class SumoBridge:
         self.rerouted = 0  # vehicles that took another turn, stuck at the end of their lane
         self._index_in_edge = np.asarray(self.lanes.index_in_edge, np.int64)
         self._empty = np.zeros(0)  # stands in for an array a kernel does not read
-        self._rows_buf = np.empty(n, np.int64)  # rows of the vehicles pull() found, lane by lane
         self._need_buf = np.empty(n, np.int64)  # read(): vehicles whose position SUMO is asked
         self.predict_positions = not any("ballistic" in a for a in self.extra_args)
         """dil: lane positions of vehicles that stayed on their lane are computed (pos + v TS,
@@ -445,43 +454,51 @@ class SumoBridge:
         return raw if raw is not None else getattr(self.v, name)
 
     def _scan(self, which: np.ndarray, read: np.ndarray | None = None
-              ) -> tuple[list[str], np.ndarray, np.ndarray, list[str]]:
-        """Lanes ``which`` (int64 lane indices, sorted) listed: the vehicle ids lane by lane
-        (back to front), the occupied lanes and how many each holds (int64 arrays) and their
-        front vehicles. ``read`` (bool, aligned with ``which``; None: all) marks the lanes read
-        from SUMO (one ``getLastStepVehicleIDs`` each); the others' lists are those of the
-        last read (:attr:`_lists`, valid where :attr:`_cache_ok`). In a sparse read every lane
-        listed becomes the cache of the next step's read. (A plain loop: for the few dozen
-        lanes of a step it beats numpy's per-call overhead, measured.)"""
+              ) -> tuple[np.ndarray, np.ndarray, np.ndarray, list[int]]:
+        """Lanes ``which`` (int64 lane indices, sorted) listed: the rows of their vehicles lane
+        by lane (back to front), the occupied lanes and how many each holds (int64 arrays),
+        and the occupied lanes' front-most rows.
+        ``read`` (bool, aligned with ``which``; None: all) marks the lanes read from SUMO (one
+        ``getLastStepVehicleIDs`` each); the others keep the rows of the last listing (valid
+        where :attr:`_cache_ok`). Only the lanes read cost Python: their ids are joined and
+        parsed and assembled into the listing in one compiled pass
+        (:func:`_kernels.assemble_lanes`; a Python loop over every lane listed, keeping a list
+        of ids per lane, cost 25 us a step on grid6, measured). The arrays returned are views
+        of two alternating buffers: valid until the next-but-one scan."""
         get_ids = self._get_lane_ids
         lane_ids = self._lane_ids
-        w = which.tolist()
-        cache = self._lists
         sparse = self.sparse_read
-        fresh = read.tolist() if read is not None else None
-        all_ids: list[str] = []
-        nonempty: list[int] = []
-        counts: list[int] = []
-        fronts: list[str] = []
-        for q, li in enumerate(w):
-            if fresh is None or fresh[q]:
-                ids = get_ids(lane_ids[li])
-                if sparse:
-                    cache[li] = ids
-            else:
-                ids = cache[li]
-            if ids:
-                all_ids.extend(ids)
-                nonempty.append(li)
-                counts.append(len(ids))
-                fronts.append(ids[-1])
+        if read is None:
+            read = self._all_read[:which.size]
+            chunks = [get_ids(lane_ids[li]) for li in which.tolist()]
+        else:
+            chunks = [get_ids(lane_ids[li]) for li in which[read].tolist()]
+        prev = self._row_bufs[self._buf_i]
+        self._buf_i ^= 1
+        i = self._buf_i
+        out, out_lanes, out_counts = self._row_bufs[i], self._lanes_bufs[i], self._counts_bufs[i]
+        # each lane's ids joined, closed by '|' (one string, parsed in one compiled pass)
+        buf = np.frombuffer(("|".join(map("".join, chunks)) + "|").encode(), np.uint8)
+        fronts = self._fronts_buf
+        m, k = _k.assemble_lanes(buf, which, read, self._lane_start, self._lane_count, prev,
+                                 out, out_lanes, out_counts, fronts, sparse)
+        if m < 0:
+            # ids not of cosim's format, or more listed than the buffer holds (never seen)
+            self._cache_ok[:] = False
+            if len(chunks) != which.size:
+                return self._scan(which)
+            row_of = self.row_of
+            rows = [row_of[v] for ids in chunks for v in ids]
+            lanes = [li for li, ids in zip(which.tolist(), chunks) if ids]
+            counts = [len(ids) for ids in chunks if ids]
+            return (np.array(rows, np.int64), np.array(lanes, np.int64),
+                    np.array(counts, np.int64), [row_of[ids[-1]] for ids in chunks if ids])
         if sparse:
-            if fresh is not None:
-                self.lanes_kept += len(w) - int(read.sum())
+            self.lanes_kept += which.size - len(chunks)
             ok = self._cache_ok
             ok[:] = False
             ok[which] = True
-        return all_ids, np.array(nonempty, np.int64), np.array(counts, np.int64), fronts
+        return out[:m], out_lanes[:k], out_counts[:k], fronts[:k].tolist()
 
     def read(self):
         """One pull's readings from SUMO: ``(rows, lanes, counts, pos, speed, front_leader,
@@ -492,8 +509,6 @@ class SumoBridge:
         empty array (dil: the engine's speeds stand); the front-most vehicle of each lane's
         leader and gap; ``dt`` the time since the last read (s).
         """
-        get_ids = self._get_lane_ids
-        lane_ids = self._lane_ids
         scan = self._scan
         if self.sparse_read:
             if self._near is None:
@@ -502,20 +517,22 @@ class SumoBridge:
             which, to_read = _k.candidate_lanes(
                 st.active, st.pending, st.lane, st.pos, st.speed, self._ts, self.lanes.length,
                 *self._near, self._mark, self._keep, self._cache_ok)
-            all_ids, lanes, n_in, fronts = scan(which, to_read)
-            if len(all_ids) != self._id_count():
+            rows, lanes, n_in, fr = scan(which, to_read)
+            if rows.size != self._id_count():
                 # a vehicle outside the neighbourhood or listed twice (never seen in the
                 # tests): every lane
                 self.sparse_misses += 1
-                all_ids, lanes, n_in, fronts = scan(self._every_lane)
+                rows, lanes, n_in, fr = scan(self._every_lane)
         else:
-            all_ids, lanes, n_in, fronts = scan(self._every_lane)
+            rows, lanes, n_in, fr = scan(self._every_lane)
+        ids = self.ids
         if self.sparse_read and self.verify_sparse:
             # lane by lane, in order: what every lane read from SUMO holds
-            every = {li: list(ids) for li, lid in enumerate(lane_ids) if (ids := get_ids(lid))}
+            get_ids, lane_ids = self._get_lane_ids, self._lane_ids
+            every = {li: list(v) for li, lid in enumerate(lane_ids) if (v := get_ids(lid))}
             got, q = {}, 0
             for li, c in zip(lanes.tolist(), n_in.tolist()):
-                got[li] = all_ids[q:q + c]
+                got[li] = [ids[r] for r in rows[q:q + c].tolist()]
                 q += c
             if got != every:
                 bad = sorted(li for li in set(got) | set(every) if got.get(li) != every.get(li))
@@ -523,10 +540,7 @@ class SumoBridge:
                     f"t = {self.t}: the sparse lane read differs from SUMO's lists on lanes "
                     f"{[lane_ids[li] for li in bad[:5]]}: "
                     f"{[(got.get(li), every.get(li)) for li in bad[:2]]}")
-        m = len(all_ids)
-        rows = self._rows_buf[:m]
-        if _k.parse_rows(np.frombuffer("".join(all_ids).encode(), np.uint8), rows) != m:
-            rows = np.fromiter(map(self.row_of.__getitem__, all_ids), np.int64, m)
+        m = rows.size
         if self.predict_positions and self.override:
             # dil: a vehicle that stayed on its lane moved exactly its commanded speed x TS;
             # SUMO is asked only for the others (new, lane or edge changed: ~0.3 % a step)
@@ -538,8 +552,9 @@ class SumoBridge:
             if k:
                 get_pos = self._get_pos
                 for q in need[:k].tolist():
-                    pos[q] = get_pos(all_ids[q])
+                    pos[q] = get_pos(ids[rows[q]])
             if self.verify_positions:
+                all_ids = [ids[r] for r in rows.tolist()]
                 read = np.fromiter(map(self._get_pos, all_ids), float, m)
                 bad = np.flatnonzero(read != pos)
                 if bad.size:
@@ -547,11 +562,12 @@ class SumoBridge:
                         f"t = {self.t}: predicted lane positions differ from SUMO's for "
                         f"{[all_ids[q] for q in bad[:5]]}: {pos[bad[:5]]} vs {read[bad[:5]]}")
         else:
+            all_ids = [ids[r] for r in rows.tolist()]
             pos = np.fromiter(map(self._get_pos, all_ids), float, m)
         speed = (np.fromiter(map(self._get_speed, all_ids), float, m) if not self.override
                  else self._empty)
         # leaders: the next vehicle in the same lane; the lane's front-most asks SUMO
-        k = len(fronts)
+        k = lanes.size
         f_leader = np.empty(k, np.int64)
         f_gap = np.empty(k)
         get_leader = self._get_leader
@@ -564,11 +580,11 @@ class SumoBridge:
             self.leaders_asked += len(ask)
             self.leaders_walked += k - len(ask)
             if self.verify_leaders:
-                self._check_leaders(fronts, f_leader, f_gap, set(ask))
+                self._check_leaders([ids[r] for r in fr], f_leader, f_gap, set(ask))
         else:
             ask = range(k)
         for j in ask:
-            res = get_leader(fronts[j], lookahead)  # libsumo ("", -1), TraCI None: none
+            res = get_leader(ids[fr[j]], lookahead)  # libsumo ("", -1), TraCI None: none
             f_leader[j] = row_of.get(res[0], -1) if res else -1
             f_gap[j] = res[1] if res else -1.0
         # over one step exact for SUMO's Euler update; over a longer gap between reads the mean
@@ -802,7 +818,8 @@ class SumoBridge:
         # static tables of the network (read once; nothing changes them)
         "lanes", "lane_index", "succ", "_lane_ids", "drive_lanes", "_near", "_every_lane",
         # scratch, and the lane lists of the last read (a loaded state drops them: _cache_ok)
-        "_mark", "_keep", "_lists",
+        "_mark", "_keep", "_row_bufs", "_buf_i", "_fresh_buf", "_lane_start", "_lane_count",
+        "_lanes_bufs", "_counts_bufs", "_fronts_buf", "_all_read",
     )
     """What :meth:`snapshot` leaves out of the bridge's ``__dict__`` (everything else, arrays
     added later included, is captured generically by :mod:`cosim.snapshot`)."""
