@@ -226,7 +226,7 @@ class Engine:
         b = self.bridge
         L = b.lanes
         table = read_road(b.net_file, b.lane_index, b.edge_code, b.lane_edge, b.drive_lanes,
-                          L.speed, L.length)
+                          L.speed, L.length, width=float(getattr(self.sc.vehicle, "width", 1.8)))
         if not table.acts:
             return None
         drv = self.driver

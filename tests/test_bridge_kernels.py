@@ -208,3 +208,39 @@ def test_candidate_lanes_keep_the_list_of_a_single_lane_nobody_can_enter_or_leav
     lanes, got = candidate_lanes(active, pending, lane, pos, speed, 0.1, length, near0, near,
                                  sib0, sib, mark, keep, cache_ok)
     assert lanes[got].tolist() == [0, 1, 2, 3] and lanes.tolist() == [0, 1, 2, 3]
+
+
+def test_a_vehicle_in_the_way_in_a_junction():
+    """_road._in_the_way: link 0's path meets link 1's (leaving the same lane side by side over
+    0-5 m of both) and link 2's (a crossing at 6-8 m of link 0, 3-5 m of link 2)."""
+    from cosim.sumo_bridge._road import _in_the_way
+
+    x0 = np.array([0, 2, 2, 2], np.int64)
+    x_link = np.array([1, 2], np.int64)
+    x_geo = np.array([[0.0, 6.0], [5.0, 8.0], [0.0, 3.0], [5.0, 5.0]])
+    jv = np.zeros((3, 4))
+    jv_link = np.zeros(4, np.int64)
+
+    def way(s_front, v, veh):
+        for q, (link, front, back, speed) in enumerate(veh):
+            jv_link[q] = link
+            jv[:, q] = front, back, speed
+        return _in_the_way(0, s_front, v, 1.0, 1.0, x0, x_link, x_geo, jv, jv_link, len(veh))
+
+    # standing on the sibling lane with its back 2 m in: level with its back, 2 m past the
+    # line; from 10 m before the line 12 m
+    assert way(0.0, 5.0, [(1, 6.5, 2.0, 0.0)]) == 2.0
+    assert way(-10.0, 5.0, [(1, 6.5, 2.0, 0.0)]) == 12.0
+    # its back beyond the shared stretch, or the driver already alongside it: not in the way
+    assert way(0.0, 5.0, [(1, 10.0, 5.5, 0.0)]) == np.inf
+    assert way(3.0, 5.0, [(1, 6.5, 2.0, 0.0)]) == np.inf
+    # standing across the crossing: where link 0's stretch starts
+    assert way(-10.0, 5.0, [(2, 6.0, 1.5, 0.0)]) == 16.0
+    # crossing at 10 m/s with 1 m left to clear: gone long before a driver 40 m away arrives
+    assert way(-40.0, 5.0, [(2, 8.0, 4.0, 10.0)]) == np.inf
+    # the same 1 m at 0.2 m/s: still there
+    assert way(-40.0, 5.0, [(2, 8.0, 4.0, 0.2)]) == 46.0
+    # vehicles on link 0 itself (the driver's own lane: leaders) or unrelated links: none
+    assert way(-10.0, 5.0, [(0, 6.0, 1.5, 0.0), (3, 6.0, 1.5, 0.0)]) == np.inf
+    # the nearer of two
+    assert way(-10.0, 5.0, [(2, 6.0, 1.5, 0.0), (1, 6.5, 2.0, 0.0)]) == 12.0

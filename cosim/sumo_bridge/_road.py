@@ -119,12 +119,50 @@ def _blocked(k, a_e, l_e, zipper, foe0, foes, occ, arr, gap):
 
 
 @njit(cache=True)
+def _in_the_way(k, s_front, v, acc, tgap, x0, x_link, x_geo, jv, jv_link, n_jv):
+    """m: the distance from a driver whose front is ``s_front`` m along link ``k``'s path
+    (negative: before its stop line) to the nearest vehicle in the junction that is in its way
+    (inf: none). A vehicle on link j is when its body overlaps the stretch of j's path that
+    comes within a car's width of k's, and it will not have left that stretch, plus ``tgap``,
+    by the time the driver, accelerating at ``acc`` from ``v``, gets there. It stands where
+    k's stretch starts, or, for two lanes that leave the same lane side by side, level with
+    its back."""
+    best = np.inf
+    for e in range(x0[k], x0[k + 1]):
+        j = x_link[e]
+        a_lo = x_geo[0, e]
+        a_hi = x_geo[1, e]
+        b_lo = x_geo[2, e]
+        b_hi = x_geo[3, e]
+        for q in range(n_jv):
+            if jv_link[q] != j:
+                continue
+            back = jv[1, q]
+            if jv[0, q] < b_lo or back > b_hi:
+                continue  # its body is not on the stretch
+            if a_lo == 0.0 and b_lo == 0.0:
+                # two lanes leaving the same lane side by side: level with its back
+                d = min(max(back, 0.0), a_hi) - s_front
+            else:
+                d = a_lo - s_front  # crossing or merging: where the paths come that close
+            if d < 0.0 or d >= best:
+                continue  # (alongside or behind the driver's front: not ahead of it)
+            vq = jv[2, q]
+            if vq > 0.1:
+                t_clear = (b_hi - back) / vq
+                if t_clear + tgap < _t_cover(d, v, acc):
+                    continue  # gone by the time the driver gets there
+            best = d
+    return best
+
+
+@njit(cache=True)
 def road_step(t, active, wrecked, lane, pos, speed, accel, gap, leader_speed, leader, veh_length,
               beta, tau, alpha, s0, v0_base, v0_out, route, rlen, ri, rf, lane_internal, lane_length,
               lane_speed, lane_edge, edge_lane0, lane_link0, link_to_lane, link_to_edge,
               link_via_len, link_via_speed, link_sig_pos, link_state, foe0, foes, int_link,
-              int_rest, int_to_lane, sig, arr, occ, par, lc_gap, lc_vl, end_ahead, out_gap,
-              out_vl, present):
+              int_rest, int_to_lane, lane_in0, lane_in, x0, x_link, x_geo, sig, arr, occ, jv, jv_link, par, lc_gap,
+              lc_vl, end_ahead, out_gap, out_vl, present):
     """Obstacles and speed limits of every row, in place.
 
     Writes ``out_gap``, ``out_vl``, ``present`` (the view the driver perceives: the leader, or
@@ -132,8 +170,12 @@ def road_step(t, active, wrecked, lane, pos, speed, accel, gap, leader_speed, le
     ratio s*/s, so a leader that crosses ahead of a red light does not hide the stop line) and ``v0_out`` (the driver's desired
     speed: ``v0_base`` scaled by the speed it may drive here over the reference limit);
     updates the per-row state ``ri`` / ``rf`` (route index, yellow decisions, commitments,
-    crossings on red and failures to yield with their times). ``arr`` (4, K) and ``occ`` (K,)
-    are scratch. ``lc_gap``, ``lc_vl``: the lane-change partner of each row
+    crossings on red and failures to yield with their times). ``arr`` (4, K), ``occ`` (K,),
+    ``jv`` (3, n) and ``jv_link`` (n,) are scratch. A vehicle in the junction whose body lies
+    where the driver's path comes within a car's width of its own (``x0``, ``x_link``,
+    ``x_geo``: :func:`cosim.sumo_bridge.road._crossings`) is a standing obstacle there unless it
+    will have left that stretch, plus the time gap, before the driver gets there
+    (:func:`_in_the_way`). ``lc_gap``, ``lc_vl``: the lane-change partner of each row
     (:meth:`cosim.sumo_bridge.road.RoadPerception.read_lane_changes`; inf: none), perceived
     when the driver can come down to its speed within the gap at beta and it binds more;
     ``end_ahead`` is written: a lane end on the row's route within the lookahead.
@@ -156,15 +198,33 @@ def road_step(t, active, wrecked, lane, pos, speed, accel, gap, leader_speed, le
         occ[k] = False
         for s in range(4):
             arr[s, k] = inf
+    n_jv = 0  # vehicles in a junction: their link and where their body is along it (jv)
     # pass 1: route index, the first link of each row, arrivals per link, junction occupancy
     for i in range(n):
-        if not active[i] or wrecked[i] or lane[i] < 0:
+        if not active[i] or lane[i] < 0:
             continue
         L = lane[i]
         if lane_internal[L]:
             k = int_link[L]
             if k >= 0:
-                occ[k] = True
+                if not wrecked[i]:
+                    occ[k] = True
+                front = link_via_len[k] - int_rest[L] - lane_length[L] + pos[i]
+                jv_link[n_jv] = k
+                jv[0, n_jv] = front
+                jv[1, n_jv] = front - veh_length[i]
+                jv[2, n_jv] = 0.0 if wrecked[i] else speed[i]
+                n_jv += 1
+            continue
+        if pos[i] < veh_length[i] and lane_in0[L + 1] - lane_in0[L] == 1:
+            # its back still in the junction it came through (the only link into its lane)
+            k = lane_in[lane_in0[L]]
+            jv_link[n_jv] = k
+            jv[0, n_jv] = link_via_len[k] + pos[i]
+            jv[1, n_jv] = link_via_len[k] + pos[i] - veh_length[i]
+            jv[2, n_jv] = 0.0 if wrecked[i] else speed[i]
+            n_jv += 1
+        if wrecked[i]:
             continue
         e = lane_edge[L]
         j = ri[RI_IDX, i]
@@ -239,6 +299,9 @@ def road_step(t, active, wrecked, lane, pos, speed, accel, gap, leader_speed, le
             k = int_link[L]
             cur = int_to_lane[L]
             d_start = lane_length[L] - pos[i] + int_rest[L]
+            if k >= 0 and n_jv > 1:
+                obs = min(obs, _in_the_way(k, link_via_len[k] - d_start, v, acc, tgap, x0,
+                                           x_link, x_geo, jv, jv_link, n_jv))
             if k < 0 or cur < 0:
                 cur = -1
             else:
@@ -325,6 +388,10 @@ def road_step(t, active, wrecked, lane, pos, speed, accel, gap, leader_speed, le
             if stop:
                 obs = min(obs, d_end)
                 break
+            if n_jv > 0 and d_end < obs:
+                # through the junction: a vehicle standing (or not yet gone) in the way
+                obs = min(obs, _in_the_way(k, -d_end, v, acc, tgap, x0, x_link, x_geo, jv,
+                                           jv_link, n_jv))
             # through the link onto the next lane
             vs = link_via_speed[k]
             if vs < inf:

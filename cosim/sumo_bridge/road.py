@@ -92,6 +92,12 @@ class RoadTable:
     conf: np.ndarray  # (C,) int64
     lane_in0: np.ndarray  # (L+1,) int64, links entering lane l: lane_in[lane_in0[l]:...]
     lane_in: np.ndarray  # (I,) int64
+    # where link k's path through the junction comes within a car's width of link j's
+    # (_crossings): j = x_link[x0[k]:x0[k+1]], and per entry x_geo[:, e] = (first, last) m
+    # along k's junction lanes and (first, last) m along j's of that stretch
+    x0: np.ndarray  # (K+1,) int64
+    x_link: np.ndarray  # (X,) int64
+    x_geo: np.ndarray  # (4, X) m
     tls_ids: tuple[str, ...]
     tls_len: tuple[int, ...]  # links per traffic light (length of its state string)
     has_yield: bool  # any link that yields (static state)
@@ -146,14 +152,77 @@ def _junction_indices(node) -> dict[tuple[str, str], int]:
     return out
 
 
+CROSS_STEP = 0.5  # m: spacing of the points the junction lanes are compared at
+
+
+def _path_points(net, via: list[str]) -> tuple[np.ndarray, np.ndarray]:
+    """Points every ~CROSS_STEP m along a link's junction lanes ``via`` (ids): (P, 2) x, y on
+    their shapes and (P,) m along the link in lane positions (SUMO's lane lengths; a shape
+    longer or shorter than its lane is scaled)."""
+    xy, at = [], []
+    off = 0.0
+    for v_id in via:
+        lane = net.getLane(v_id)
+        shape = np.asarray(lane.getShape(), float)[:, :2]
+        seg = np.hypot(*np.diff(shape, axis=0).T)
+        cum = np.concatenate([[0.0], np.cumsum(seg)])
+        length = float(lane.getLength())
+        n = max(2, int(np.ceil(length / CROSS_STEP)) + 1)
+        t = np.linspace(0.0, 1.0, n)
+        d = t * cum[-1]
+        xy.append(np.column_stack([np.interp(d, cum, shape[:, 0]),
+                                   np.interp(d, cum, shape[:, 1])]))
+        at.append(off + t * length)
+        off += length
+    if not xy:
+        return np.zeros((0, 2)), np.zeros(0)
+    return np.concatenate(xy), np.concatenate(at)
+
+
+def _crossings(net, links: list, width: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Per link k, the links j of the same junction whose path through it comes within
+    ``width`` (m; centre lines closer than a car's width: two cars there would touch) of
+    k's: crossing, merging and diverging ones (two junction lanes from the same lane run
+    side by side from the stop line until they part). Returns ``(x0, x_link, x_geo)`` of
+    :class:`RoadTable`: the stretch of k's path and of j's where they are that close
+    (first and last m along each). Links without junction lanes have none."""
+    paths = {}
+    by_node: dict[str, list[int]] = {}
+    for k, x in enumerate(links):
+        if x[10]:
+            paths[k] = _path_points(net, x[10])
+            by_node.setdefault(x[7], []).append(k)
+    lists: list[list[tuple]] = [[] for _ in links]
+    for ks in by_node.values():
+        for a in ks:
+            pa, sa = paths[a]
+            for b in ks:
+                if a == b:
+                    continue
+                pb, sb = paths[b]
+                d = np.hypot(pa[:, None, 0] - pb[None, :, 0], pa[:, None, 1] - pb[None, :, 1])
+                close = d < width
+                if not close.any():
+                    continue
+                on_a = sa[close.any(axis=1)]
+                on_b = sb[close.any(axis=0)]
+                lists[a].append((b, float(on_a.min()), float(on_a.max()),
+                                 float(on_b.min()), float(on_b.max())))
+    x0 = np.concatenate([[0], np.cumsum([len(f) for f in lists])]).astype(np.int64)
+    x_link = np.array([e[0] for f in lists for e in f], np.int64)
+    x_geo = np.array([e[1:] for f in lists for e in f], float).reshape(-1, 4).T.copy()
+    return x0, x_link, x_geo
+
+
 def read_road(net_file: str | Path, lane_index: dict[str, int], edge_code: dict[str, int],
               lane_edge: np.ndarray, drive: np.ndarray, lane_speed: np.ndarray,
-              lane_length: np.ndarray) -> RoadTable:
+              lane_length: np.ndarray, width: float = 1.8) -> RoadTable:
     """Build the :class:`RoadTable` of ``net_file``.
 
     ``lane_index``: lane id -> bridge lane index; ``edge_code``: edge id -> code; ``lane_edge``
     (L,) the edge code of each lane; ``drive`` the normal lanes passenger cars use;
-    ``lane_speed``, ``lane_length`` (L,) the limits and lengths.
+    ``lane_speed``, ``lane_length`` (L,) the limits and lengths; ``width`` (m) the cars'
+    width (:func:`_crossings`).
     """
     from cosim.sumo_bridge.geometry import passenger_connection, read_net
 
@@ -168,7 +237,8 @@ def read_road(net_file: str | Path, lane_index: dict[str, int], edge_code: dict[
         idx = [c[2] for c in tl.getConnections()]
         tls_len.append(max(idx) + 1 if idx else 0)
     tls_off = dict(zip(tls_ids, np.concatenate([[0], np.cumsum(tls_len)[:-1]]).astype(int)))
-    links = []  # (from lane, to lane, to edge, via len, via speed, sig pos, state, junction, jidx, via lanes)
+    links = []  # (from lane, to lane, to edge, via len, via speed, sig pos, state, junction, jidx,
+    #             via lanes, via lane ids)
     jidx_cache: dict[str, dict] = {}
     for e in net.getEdges(withInternal=False):
         for lane in e.getLanes():
@@ -206,7 +276,8 @@ def read_road(net_file: str | Path, lane_index: dict[str, int], edge_code: dict[
                               float(sum(v.getLength() for v in via)),
                               float(min((v.getSpeed() for v in via), default=np.inf)),
                               sig, ord(c.getState()[:1] or "M"), nid, jx,
-                              [lane_index[v.getID()] for v in via if v.getID() in lane_index]))
+                              [lane_index[v.getID()] for v in via if v.getID() in lane_index],
+                              [v.getID() for v in via]))
     links.sort(key=lambda x: x[0])  # stable: a lane's links keep the network's order
     k_n = len(links)
     from_lane = np.array([x[0] for x in links], np.int64)
@@ -245,6 +316,7 @@ def read_road(net_file: str | Path, lane_index: dict[str, int], edge_code: dict[
         into[x[1]].append(k)
     lane_in0 = np.concatenate([[0], np.cumsum([len(f) for f in into])]).astype(np.int64)
     lane_in = np.array([k for f in into for k in f], np.int64)
+    x0, x_link, x_geo = _crossings(net, links, width)
     int_link = np.full(n_lanes, -1, np.int64)
     int_rest = np.zeros(n_lanes)
     int_to_lane = np.full(n_lanes, -1, np.int64)
@@ -291,7 +363,8 @@ def read_road(net_file: str | Path, lane_index: dict[str, int], edge_code: dict[
         link_state=states if k_n else np.zeros(0, np.uint8),
         foe0=foe0, foes=foes, int_link=int_link, int_rest=int_rest, int_to_lane=int_to_lane,
         edge_lane0=edge_lane0, link_via0=link_via0, link_via=link_via,
-        conf0=conf0, conf=conf, lane_in0=lane_in0, lane_in=lane_in, tls_ids=tls_ids,
+        conf0=conf0, conf=conf, lane_in0=lane_in0, lane_in=lane_in, x0=x0, x_link=x_link,
+        x_geo=x_geo, tls_ids=tls_ids,
         tls_len=tuple(int(x) for x in tls_len),
         has_yield=static_yield, has_lane_ends=ends, has_limits=limits)
 
@@ -307,7 +380,7 @@ class RoadPerception:
     # libsumo's bindings, static tables and scratch: not state (cosim.snapshot); the signal
     # cache is captured and dropped by a loaded SUMO state (bridge.state_epoch)
     _snapshot_exclude = ("_get_state", "_get_next", "_lc_api", "_lead_buf", "_lead_static",
-                         "_static", "_sig_off", "_lc_lane")
+                         "_static", "_sig_off", "_lc_lane", "_jv", "_jv_link")
 
     def __init__(self, bridge, table: RoadTable, *, ref_limit: float, reaction_time: float,
                  dilemma_decel: float, yield_timegap: float, yield_accel: float,
@@ -329,6 +402,8 @@ class RoadPerception:
         k = table.link_to_lane.size
         self._arr = np.full((4, k), np.inf)
         self._occ = np.zeros(k, bool)
+        self._jv = np.zeros((3, n))
+        self._jv_link = np.zeros(n, np.int64)
         self.par = np.zeros(_r.N_Q)
         self.par[_r.Q_REF] = ref_limit
         self.par[_r.Q_TR] = reaction_time
@@ -540,8 +615,10 @@ class RoadPerception:
                 "link_via_len": T.link_via_len, "link_via_speed": T.link_via_speed,
                 "link_sig_pos": T.link_sig_pos, "link_state": T.link_state, "foe0": T.foe0,
                 "foes": T.foes, "int_link": T.int_link, "int_rest": T.int_rest,
-                "int_to_lane": T.int_to_lane, "sig": self.sig, "arr": self._arr,
-                "occ": self._occ, "par": self.par, "lc_gap": self.lc_gap, "lc_vl": self.lc_vl,
+                "int_to_lane": T.int_to_lane, "lane_in0": T.lane_in0, "lane_in": T.lane_in,
+                "x0": T.x0, "x_link": T.x_link, "x_geo": T.x_geo, "sig": self.sig,
+                "arr": self._arr, "occ": self._occ, "jv": self._jv, "jv_link": self._jv_link,
+                "par": self.par, "lc_gap": self.lc_gap, "lc_vl": self.lc_vl,
                 "end_ahead": self.end_ahead, "out_gap": self.gap,
                 "out_vl": self.leader_speed, "present": self.present}
 

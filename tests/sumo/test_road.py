@@ -128,6 +128,132 @@ def test_a_left_turn_behind_an_internal_junction_has_both_junction_lanes():
         b.lanes.length[b.lane_index[":0_13_0"]])
 
 
+def test_junction_paths_within_a_cars_width_are_tabled():
+    """grid6's junction 2/0: the two junction lanes that leave bottom2to2/0_0 (:2/0_4_0 and
+    :2/0_5_0) run side by side from the stop line for a few metres, an entry each way starting
+    at 0 on both; a crossing starts inside both paths. Entries come in mirrored pairs and only
+    within one junction; a stretch lies within its link's path."""
+    from cosim.sumo_bridge.bridge import SumoBridge
+    from cosim.sumo_bridge.road import read_road
+
+    net = wheel_net("game/grid6/grid6.net.xml")
+    b = SumoBridge(net, n=2, step_length=0.1, seed=1)
+    T = read_road(net, b.lane_index, b.edge_code, b.lane_edge, b.drive_lanes,
+                  b.lanes.speed, b.lanes.length, width=1.8)
+    ids = b.lanes.ids
+
+    def link_of(via):
+        return int(T.int_link[b.lane_index[via]])
+
+    entries = {}
+    for k in range(T.link_to_lane.size):
+        for e in range(T.x0[k], T.x0[k + 1]):
+            entries[(k, int(T.x_link[e]))] = T.x_geo[:, e]
+    a, c = link_of(":2/0_4_0"), link_of(":2/0_5_0")
+    for k, j in ((a, c), (c, a)):
+        a_lo, a_hi, b_lo, b_hi = entries[(k, j)]
+        assert a_lo == 0.0 and b_lo == 0.0
+        assert 2.0 < a_hi < 10.0 and 2.0 < b_hi < 10.0
+    crossings = [g for (k, j), g in entries.items() if g[0] > 0.0 and g[2] > 0.0]
+    assert crossings
+    node = {}
+    for k in range(T.link_to_lane.size):
+        for q in T.link_via[T.link_via0[k]:T.link_via0[k + 1]]:
+            node[k] = ids[q].rsplit("_", 2)[0]
+    for (k, j), g in entries.items():
+        assert node[k] == node[j]
+        np.testing.assert_allclose(entries[(j, k)], [g[2], g[3], g[0], g[1]])
+        assert 0.0 <= g[0] <= g[1] <= T.link_via_len[k] + 1e-9
+        assert 0.0 <= g[2] <= g[3] <= T.link_via_len[j] + 1e-9
+
+
+class _JunctionWatch(Engine):
+    """Every step, independently of the road tables: each car standing on a junction lane
+    (SUMO's speed < 0.1 m/s), its body from SUMO's position, angle and its length, against the
+    junction lane each driver approaching that junction enters next (SUMO's getNextLinks,
+    sumolib's lane shape). Where the two come within a car's width, the driver's view this step
+    (the road perception's gap: obstacle or leader) must be no farther than that point plus
+    2 m (the tables' 0.5 m spacing, and a body is a straight chord across a curved lane:
+    measured over 600 s, at most 1.8 m)."""
+
+    WIDTH = 1.8
+
+    def __init__(self, *a, **k):
+        super().__init__(*a, **k)
+        import sumolib
+
+        net = sumolib.net.readNet(str(self.bridge.net_file), withInternal=True)
+        self._shape = {}
+        for e in net.getEdges(withInternal=True):
+            for ln in e.getLanes():
+                if ln.getID().startswith(":"):
+                    pts = np.asarray(ln.getShape(), float)[:, :2]
+                    seg = np.hypot(*np.diff(pts, axis=0).T)
+                    cum = np.concatenate([[0.0], np.cumsum(seg)])
+                    d = np.arange(0.0, cum[-1] + 1e-9, 0.25)
+                    self._shape[ln.getID()] = (np.column_stack(
+                        [np.interp(d, cum, pts[:, 0]), np.interp(d, cum, pts[:, 1])]), d)
+        self.checked = 0
+        self.misses = []
+
+    def observe(self, k):
+        super().observe(k)
+        v = self.bridge.v
+        b = self.bridge
+        standing = []
+        for row, vid in enumerate(b.ids):
+            if vid is None or not b.state.active[row]:
+                continue
+            lane = v.getLaneID(vid)
+            if lane.startswith(":") and v.getSpeed(vid) < 0.1:
+                x, y = v.getPosition(vid)
+                a = np.radians(v.getAngle(vid))
+                u = np.array([np.sin(a), np.cos(a)])  # SUMO: 0 north, clockwise
+                body = np.array([x, y]) - np.outer(np.linspace(0, v.getLength(vid), 6), u)
+                standing.append((row, lane[1:].rsplit("_", 2)[0], body))
+        if not standing:
+            return
+        for row, vid in enumerate(b.ids):
+            if vid is None or not b.state.active[row] or b.state.wrecked[row]:
+                continue
+            lane = v.getLaneID(vid)
+            if lane.startswith(":"):
+                continue
+            to_end = b.lanes.length[b.lane_index[lane]] - v.getLanePosition(vid)
+            links = v.getNextLinks(vid)
+            if to_end > 40.0 or not links or not links[0][4].startswith(":"):
+                continue
+            via = links[0][4]
+            pts, along = self._shape[via]
+            node = via[1:].rsplit("_", 2)[0]
+            for q, q_node, body in standing:
+                if q == row or q_node != node:
+                    continue
+                d = np.hypot(pts[:, None, 0] - body[None, :, 0], pts[:, None, 1] - body[None, :, 1])
+                touch = np.flatnonzero((d < self.WIDTH).any(axis=1))
+                if not touch.size:
+                    continue
+                self.checked += 1
+                limit = to_end + along[touch[0]] + 2.0
+                if not self.road.gap[row] <= limit:
+                    self.misses.append((self.t, vid, b.ids[q], via, float(self.road.gap[row]),
+                                        limit))
+
+
+def test_a_car_standing_in_a_junction_is_seen_by_the_drivers_it_is_in_the_way_of():
+    """grid6, 3 % distraction: cars stand inside the junctions (queued into them, waiting to
+    turn); every driver about to enter a junction lane that such a car's body reaches sees an
+    obstacle there (_JunctionWatch: SUMO's positions and sumolib's shapes, not the road
+    tables). Before the road perception saw them, drivers ran into them: 5 of the 6
+    collisions of this network in 600 s of seed 1 (the note of issue 15)."""
+    path = wheel_net("game/grid6/grid6.net.xml")
+    eng = _JunctionWatch(scenario(path, duration=600.0, vehicles=100,
+                                  **{"driver.distracted_fraction": 0.03}))
+    eng.run()
+    assert eng.checked > 100
+    assert not eng.misses, eng.misses[:5]
+
+
 @pytest.mark.parametrize("net", ["urban_grid", "motorway_ramp", "game/grid6/grid6.net.xml",
                                  "game/ramp/ramp.net.xml", "game/highway/highway.net.xml",
                                  "sumolib/scenario/scenarios/RealWorld/RiLSA_example1/rilsa1.net.xml"])
