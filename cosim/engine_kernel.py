@@ -115,7 +115,8 @@ def _build(digest: int):
                       r_rf, r_lane_internal, r_lane_length, r_lane_speed, r_lane_edge,
                       r_edge_lane0, r_lane_link0, r_link_to_lane, r_link_to_edge,
                       r_link_via_len, r_link_via_speed, r_link_sig_pos, r_link_state, r_foe0,
-                      r_foes, r_int_link, r_int_rest, r_int_to_lane, r_lane_in0, r_lane_in, r_x0,
+                      r_foes, r_int_link, r_int_rest, r_int_to_lane, r_link_via0, r_link_via,
+                      r_lane_in0, r_lane_in, r_x0,
                       r_x_link, r_x_geo, r_sig, r_arr, r_occ, r_jv, r_jv_link, r_par,
                       r_lc_gap, r_lc_vl, r_end_ahead, r_out_gap, r_out_vl, r_present):
         """:func:`dil_step` with the road perception (:func:`cosim.sumo_bridge._road.road_step`)
@@ -131,7 +132,8 @@ def _build(digest: int):
                   r_rlen, r_ri, r_rf, r_lane_internal, r_lane_length, r_lane_speed,
                   r_lane_edge, r_edge_lane0, r_lane_link0, r_link_to_lane, r_link_to_edge,
                   r_link_via_len, r_link_via_speed, r_link_sig_pos, r_link_state, r_foe0,
-                  r_foes, r_int_link, r_int_rest, r_int_to_lane, r_lane_in0, r_lane_in, r_x0,
+                  r_foes, r_int_link, r_int_rest, r_int_to_lane, r_link_via0, r_link_via,
+                  r_lane_in0, r_lane_in, r_x0,
                   r_x_link, r_x_geo, r_sig, r_arr, r_occ, r_jv, r_jv_link, r_par,
                   r_lc_gap, r_lc_vl, r_end_ahead, r_out_gap, r_out_vl, r_present)
         driver_step(t, speed, accel, r_out_gap, r_out_vl, r_present, f, i8, b, idx, par,

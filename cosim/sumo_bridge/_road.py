@@ -161,8 +161,9 @@ def road_step(t, active, wrecked, lane, pos, speed, accel, gap, leader_speed, le
               beta, tau, alpha, s0, v0_base, v0_out, route, rlen, ri, rf, lane_internal, lane_length,
               lane_speed, lane_edge, edge_lane0, lane_link0, link_to_lane, link_to_edge,
               link_via_len, link_via_speed, link_sig_pos, link_state, foe0, foes, int_link,
-              int_rest, int_to_lane, lane_in0, lane_in, x0, x_link, x_geo, sig, arr, occ, jv, jv_link, par, lc_gap,
-              lc_vl, end_ahead, out_gap, out_vl, present):
+              int_rest, int_to_lane, link_via0, link_via, lane_in0, lane_in, x0, x_link, x_geo,
+              sig, arr, occ, jv, jv_link, par, lc_gap, lc_vl, end_ahead, out_gap, out_vl,
+              present):
     """Obstacles and speed limits of every row, in place.
 
     Writes ``out_gap``, ``out_vl``, ``present`` (the view the driver perceives: the leader, or
@@ -302,6 +303,18 @@ def road_step(t, active, wrecked, lane, pos, speed, accel, gap, leader_speed, le
             if k >= 0 and n_jv > 1:
                 obs = min(obs, _in_the_way(k, link_via_len[k] - d_start, v, acc, tgap, x0,
                                            x_link, x_geo, jv, jv_link, n_jv))
+            if k >= 0 and v <= v_stop and link_via[link_via0[k]] == L and \
+                    link_via_len[k] - d_start < STOPPED_AT_LINE:
+                # stopped just past its stop line (a stop's overshoot): the link's signal and
+                # right of way still hold the driver there (an all-way stop keeps its own
+                # first-come rule: two drivers inside would wait for each other)
+                c = _char(k, link_sig_pos, link_state, sig)
+                hold = _is_red(c) or c == C_y
+                if not hold and not (c == C_G or c == C_O or c == C_M or c == C_EQ):  # noqa: SIM109
+                    hold = _blocked(k, 0.0, _t_cover(d_start + ln, v, acc), c == C_Z, foe0,
+                                    foes, occ, arr, tgap)
+                if hold:
+                    obs = 0.0
             if k < 0 or cur < 0:
                 cur = -1
             else:

@@ -49,6 +49,10 @@ class AuditedEngine(Engine):
         self._by_from = defaultdict(list)
         for (f, _nxt), tl in self._conn.items():
             self._by_from[f].append(tl)
+        # the edges each normal lane has a connection to (lane ends: none to the route's next)
+        self._reach = {ln.getID(): {c.getToLane().getEdge().getID() for c in ln.getOutgoing()}
+                       for e in net.getEdges(withInternal=False) for ln in e.getLanes()}
+        self.lane_end_crashes: list[tuple] = []
         self.t_r, self.t_b, self.a_c, self.settle = t_r, t_b, a_c, settle
         self.red_crossings: list[tuple] = []
         self.excused: list[tuple] = []
@@ -75,6 +79,30 @@ class AuditedEngine(Engine):
             super()._loop(n_steps, bar)
         finally:
             self.bridge.step = step
+
+    def _record_crashes(self, events) -> None:
+        """Lane-end crashes: the victim (SUMO's lane, position and route) stands within 1 m of
+        the end of a lane that has no connection, or none to its route's next edge."""
+        super()._record_crashes(events)
+        api = self.bridge.api
+        for ev in events:
+            vid = self.bridge.ids[ev.collision.victim]
+            if vid is None:
+                continue
+            try:
+                lane = api.vehicle.getLaneID(vid)
+                pos = api.vehicle.getLanePosition(vid)
+                route = api.vehicle.getRoute(vid)
+                idx = api.vehicle.getRouteIndex(vid)
+            except api.TraCIException:
+                continue
+            if lane.startswith(":") or lane not in self._reach:
+                continue
+            nxt = route[idx + 1] if 0 <= idx < len(route) - 1 else None
+            reach = self._reach[lane]
+            if (not reach or (nxt is not None and nxt not in reach)) and \
+                    self._lane_len[lane] - pos < 1.0:
+                self.lane_end_crashes.append((self.t, vid, lane, pos))
 
     def critical_distance(self, v: float, a: float) -> float:
         """m: the dilemma zone's edge (Gazis, Herman & Maradudin 1960): reaction time t_r at the

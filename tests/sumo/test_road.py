@@ -64,11 +64,30 @@ def test_motorway_merge_and_lane_drop_no_lane_end_crash():
     eng = AuditedEngine(scenario("motorway_ramp", duration=200.0))
     res = eng.run()
     assert eng.speeding == []
+    assert eng.lane_end_crashes == []
     c = res.collisions
     # nobody runs into a car standing at the end of the acceleration lane or the dropped lane
     for lane, pos in zip(c.get("lane", []), c.get("pos", [])):
         assert not (lane == "main2_0" and pos > 494.5 - 6.0)  # 494.5 m: main2_0's length
     assert res.summary["collisions"] <= 2
+
+
+@pytest.mark.parametrize("net", ["game/highway/highway.net.xml", "game/ramp/ramp.net.xml"])
+def test_lane_drops_no_crash_at_a_lane_end(net):
+    """The SUMO wheel's networks with lane drops and off-ramps: nobody runs into a car standing
+    at the end of its lane (the audit: SUMO's lane, position and route of every victim)."""
+    eng = AuditedEngine(scenario(wheel_net(net), duration=150.0, vehicles=100))
+    eng.run()
+    assert eng.lane_end_crashes == []
+    assert eng.speeding == []
+
+
+def test_without_road_perception_drivers_run_into_lane_ends():
+    """The lane-end audit catches what the road perception prevents (the test can fail)."""
+    eng = AuditedEngine(scenario(wheel_net("game/highway/highway.net.xml"), duration=150.0,
+                                 vehicles=100, **{"driver.road_perception": False}))
+    eng.run()
+    assert len(eng.lane_end_crashes) > 5
 
 
 def test_ring_has_no_road_perception():
@@ -103,6 +122,54 @@ def test_static_tables_of_a_priority_merge():
     assert T.foe0[major + 1] == T.foe0[major]
     assert T.int_link[b.lane_index[":gneJ14_1_0"]] == minor
     assert T.acts and T.tls_ids
+
+
+def test_a_driver_stopped_just_past_a_yield_line_still_yields():
+    """ramp.net.xml's gneJ14, the tables of the real network and a made-up state: a driver
+    standing 0.5 m into the minor link's junction lane (a stop that overshot the line) is held
+    there (an obstacle at 0 m) while a car on the major road comes within the time gap; not
+    when the major road is clear, nor once it rolls (then it has gone)."""
+    from cosim.driver.params import DriverParams
+    from cosim.sumo_bridge import _road as _r
+    from cosim.sumo_bridge.bridge import SumoBridge
+    from cosim.sumo_bridge.road import RoadPerception, read_road
+
+    net = wheel_net("game/ramp/ramp.net.xml")
+    b = SumoBridge(net, n=2, step_length=0.1, seed=1)
+    T = read_road(net, b.lane_index, b.edge_code, b.lane_edge, b.drive_lanes,
+                  b.lanes.speed, b.lanes.length)
+    dp = DriverParams()
+    two = np.ones(2)
+    road = RoadPerception(
+        b, T, ref_limit=30.0, reaction_time=dp.reaction_time, dilemma_decel=dp.dilemma_decel,
+        yield_timegap=dp.yield_timegap, yield_accel=dp.yield_accel,
+        limit_decel_factor=dp.limit_decel_factor, lane_end_margin=dp.lane_end_margin,
+        stop_speed=dp.stop_speed, brake_buildup=dp.dilemma_buildup, v0_base=30.0 * two,
+        driver_rows=(1.5 * two, 1.2 * two, 1.0 * two, 2.0 * two), v0_out=30.0 * two)
+    road.set_route(1, ["gneE17", "gneE18"])
+    st = b.state
+    st.active[:] = True
+    st.wrecked[:] = False
+    st.leader[:] = -1
+    st.gap[:] = np.inf
+    major = b.lane_index["gneE17_0"]
+    st.lane[:] = [b.lane_index[":gneJ14_1_0"], major]
+    speed, accel = np.zeros(2), np.zeros(2)
+
+    def view(v_minor, major_pos, v_major=14.0, major_there=True):
+        st.active[1] = major_there
+        st.pos[:] = [0.5, major_pos]
+        speed[:] = [v_minor, v_major]
+        road.ri[0] = 0  # (route index)
+        # (road.step without reading SUMO's signals: gneJ14 has none)
+        _r.road_step(0.0, st.active, st.wrecked, st.lane, st.pos, speed, accel, st.gap,
+                     st.leader_speed, st.leader, b.veh_length, *road.kernel_args())
+        return road.gap[0]
+
+    near = b.lanes.length[major] - 20.0  # 1.4 s from the junction at 14 m/s
+    assert view(0.0, near) == 0.0
+    assert view(0.0, near, major_there=False) > 0.0  # the major road clear: it goes
+    assert view(2.0, near) > 0.0  # rolling: it has gone, the major road's car must see it
 
 
 def test_a_left_turn_behind_an_internal_junction_has_both_junction_lanes():
