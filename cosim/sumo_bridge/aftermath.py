@@ -141,6 +141,7 @@ class Aftermath:
         self._next_try = -np.inf  # s, next look for a free gap
         self.retry_every = 0.5  # s between looks for a gap while drivers wait
         self._lane_next, self._lane_prev = _lane_links(self.bridge)
+        self._slower_ahead: dict[int, list[tuple[float, float]]] | None = None  # _lanes_ahead
 
     # ------------------------------------------------------------------ impacts
     def _exchange(self, v1: float, v2: float) -> tuple[float, float]:
@@ -473,6 +474,19 @@ class Aftermath:
                 # the front bumper's allowed range on this lane, per speed
                 p_lo = np.maximum(back + length, length + 0.1)
                 p_hi = np.minimum(front, lane_len - 0.1)
+                if self._slower_ahead is None:
+                    self._slower_ahead = _lanes_ahead(br)
+                slower = self._slower_ahead.get(lane, ())
+                if slower:
+                    # SUMO refuses a departure at a given speed above the limit of a lane that
+                    # starts within its brake gap + minGap ("slow lane ahead": a turn's or a
+                    # lower limit; MSLane::isInsertionSuccess with the IDM's freeSpeed, which
+                    # brakes for any such lane in reach): that far back, 1 m to spare
+                    reach = np.array([_brake_gap_euler(x, d.decel, d.tau, br.dt) for x in u]) \
+                        + d.min_gap + 1.0
+                    for off, v_next in slower:
+                        p_hi = np.where(u > v_next * d.speed_factor,
+                                        np.minimum(p_hi, lane_len + off - reach), p_hi)
                 ok = np.flatnonzero(p_lo <= p_hi)
                 if ok.size:
                     k = int(ok[0])  # the fastest
@@ -499,6 +513,54 @@ def _brake_gap_euler(v: float, decel: float, tau: float, dt: float) -> float:
     red = decel * dt
     steps = int(v / red) if red > 0 else 0
     return dt * (steps * v - red * steps * (steps + 1) / 2.0) + v * tau
+
+
+def _lanes_ahead(bridge: SumoBridge, reach: float = 150.0) -> dict[int, list[tuple[float, float]]]:
+    """Lane index -> (m from the lane's end to the start of a lane ahead, that lane's speed
+    limit m/s) for the junction lanes and lanes a passenger car can drive to within ``reach``
+    m of the lane's end, every connection (the route is drawn after the spot): where an
+    insertion must be able to brake to."""
+    import sumolib
+
+    net = sumolib.net.readNet(str(bridge.net_file), withInternal=True)
+    out: dict[int, list[tuple[float, float]]] = {}
+    for e in net.getEdges(withInternal=False):
+        for ln in e.getLanes():
+            i = bridge.lane_index.get(ln.getID())
+            if i is None or not ln.allows("passenger"):
+                continue
+            seen: dict[str, float] = {}
+            todo = [(ln, 0.0)]
+            while todo:
+                cur, off = todo.pop()
+                for c in cur.getOutgoing():
+                    if not (c.getFromLane().allows("passenger")
+                            and c.getToLane().allows("passenger")):
+                        continue
+                    chain = []
+                    v_id = c.getViaLaneID()
+                    while v_id:
+                        vl = net.getLane(v_id)
+                        chain.append(vl)
+                        v_id = ""
+                        for o in vl.getOutgoing():
+                            if o.getViaLaneID():
+                                v_id = o.getViaLaneID()
+                                break
+                            if o.getToLane().getEdge().getFunction() == "internal":
+                                v_id = o.getToLane().getID()
+                                break
+                    d = off
+                    for lane in [*chain, c.getToLane()]:
+                        if d > reach:
+                            break
+                        if seen.get(lane.getID(), np.inf) > d:
+                            seen[lane.getID()] = d
+                            if lane is c.getToLane():
+                                todo.append((lane, d + lane.getLength()))
+                        d += lane.getLength()
+            out[i] = sorted((d, float(net.getLane(lid).getSpeed())) for lid, d in seen.items())
+    return out
 
 
 def _lane_links(bridge: SumoBridge) -> tuple[np.ndarray, np.ndarray]:

@@ -12,6 +12,7 @@ import sys
 from pathlib import Path
 
 import numpy as np
+import pandas as pd
 import pytest
 
 from cosim.engine import Engine, run
@@ -88,6 +89,22 @@ def test_without_road_perception_drivers_run_into_lane_ends():
                                  vehicles=100, **{"driver.road_perception": False}))
     eng.run()
     assert len(eng.lane_end_crashes) > 5
+
+
+@pytest.mark.parametrize("mode", ["dil", "cfm"])
+def test_reinsertions_do_not_fill_the_console_with_sumo_errors(mode, capfd):
+    """grid6's dead ends re-insert drivers all the time. SUMO refuses, and prints an Error for,
+    a departure at a given speed above the limit of a slower lane within its brake gap ("slow
+    lane ahead": 115 lines in 120 s before the aftermath's spots respected it). None now, and
+    most insertions SUMO is asked for succeed."""
+    eng = Engine(scenario(wheel_net("game/grid6/grid6.net.xml"), mode=mode, duration=120.0,
+                          vehicles=100))
+    eng.run()
+    err = capfd.readouterr().err
+    assert "will not be able to depart" not in err, err[-500:]
+    asked = eng.aftermath.reinserted_total + int(eng.bridge.failed_insertions.sum())
+    assert eng.aftermath.reinserted_total > 100
+    assert eng.bridge.failed_insertions.sum() < 0.2 * asked
 
 
 def test_ring_has_no_road_perception():
@@ -435,10 +452,10 @@ def test_fused_and_staged_road_steps_agree():
         eng = Engine(scenario("urban_grid", duration=60.0, vehicles=60))
         eng.fused = fused
         res = eng.run()
-        out.append((res.collisions.to_dict("list"), eng.dyn.speed.copy(), eng.driver.v0.copy(),
+        out.append((res.collisions, eng.dyn.speed.copy(), eng.driver.v0.copy(),
                     eng.bridge.state.pos.copy()))
     (c1, v1, w1, p1), (c2, v2, w2, p2) = out
-    assert c1 == c2
+    pd.testing.assert_frame_equal(c1, c2)
     np.testing.assert_array_equal(v1, v2)
     np.testing.assert_array_equal(w1, w2)
     np.testing.assert_array_equal(p1, p2)
@@ -495,9 +512,9 @@ def test_sparse_lane_read_equals_reading_every_lane(net):
         assert eng.bridge.sparse_misses == 0  # the neighbourhood alone held every vehicle
         if sparse:  # single-lane edges' lists were taken from the last read, lane by lane equal
             assert eng.bridge.lanes_kept > 0
-        out.append((res.collisions.to_dict("list"), eng.bridge.state.pos.copy(),
+        out.append((res.collisions, eng.bridge.state.pos.copy(),
                     eng.bridge.state.lane.copy(), res.vehicles["distance"].to_numpy()))
-    assert out[0][0] == out[1][0]
+    pd.testing.assert_frame_equal(out[0][0], out[1][0])  # (NaN fields equal too)
     for a, b in zip(out[0][1:], out[1][1:]):
         np.testing.assert_array_equal(a, b)
 
@@ -529,8 +546,8 @@ def test_lane_change_partners_are_perceived_only_when_asked_for():
                 e2 = Engine(scenario(path, duration=60.0, vehicles=100, **extra))
                 e2.fused = fused
                 r2 = e2.run()
-                out.append((r2.collisions.to_dict("list"), e2.dyn.speed.copy()))
-            assert out[0][0] == out[1][0]
+                out.append((r2.collisions, e2.dyn.speed.copy()))
+            pd.testing.assert_frame_equal(out[0][0], out[1][0])
             np.testing.assert_array_equal(out[0][1], out[1][1])
         assert res.complete
     assert seen[False] == 0
