@@ -518,11 +518,11 @@ def _brake_gap_euler(v: float, decel: float, tau: float, dt: float) -> float:
 def _lanes_ahead(bridge: SumoBridge, reach: float = 150.0) -> dict[int, list[tuple[float, float]]]:
     """Lane index -> (m from the lane's end to the start of a lane ahead, that lane's speed
     limit m/s) for the junction lanes and lanes a passenger car can drive to within ``reach``
-    m of the lane's end, every connection (the route is drawn after the spot): where an
-    insertion must be able to brake to."""
-    import sumolib
+    m of the lane's end that are slower than it, every connection (the route is drawn after the
+    spot): where an insertion must be able to brake to."""
+    from cosim.sumo_bridge.geometry import passenger_connection, read_net, via_lanes
 
-    net = sumolib.net.readNet(str(bridge.net_file), withInternal=True)
+    net = read_net(bridge.net_file, True)
     out: dict[int, list[tuple[float, float]]] = {}
     for e in net.getEdges(withInternal=False):
         for ln in e.getLanes():
@@ -534,24 +534,10 @@ def _lanes_ahead(bridge: SumoBridge, reach: float = 150.0) -> dict[int, list[tup
             while todo:
                 cur, off = todo.pop()
                 for c in cur.getOutgoing():
-                    if not (c.getFromLane().allows("passenger")
-                            and c.getToLane().allows("passenger")):
+                    if not passenger_connection(c):
                         continue
-                    chain = []
-                    v_id = c.getViaLaneID()
-                    while v_id:
-                        vl = net.getLane(v_id)
-                        chain.append(vl)
-                        v_id = ""
-                        for o in vl.getOutgoing():
-                            if o.getViaLaneID():
-                                v_id = o.getViaLaneID()
-                                break
-                            if o.getToLane().getEdge().getFunction() == "internal":
-                                v_id = o.getToLane().getID()
-                                break
                     d = off
-                    for lane in [*chain, c.getToLane()]:
+                    for lane in [*via_lanes(net, c), c.getToLane()]:
                         if d > reach:
                             break
                         if seen.get(lane.getID(), np.inf) > d:
@@ -559,7 +545,9 @@ def _lanes_ahead(bridge: SumoBridge, reach: float = 150.0) -> dict[int, list[tup
                             if lane is c.getToLane():
                                 todo.append((lane, d + lane.getLength()))
                         d += lane.getLength()
-            out[i] = sorted((d, float(net.getLane(lid).getSpeed())) for lid, d in seen.items())
+            own = ln.getSpeed()
+            out[i] = sorted((d, float(net.getLane(lid).getSpeed())) for lid, d in seen.items()
+                            if net.getLane(lid).getSpeed() < own)
     return out
 
 

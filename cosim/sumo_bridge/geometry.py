@@ -148,6 +148,27 @@ def passenger_connection(conn) -> bool:
             and conn.getToLane().allows("passenger"))
 
 
+def via_lanes(net, conn) -> list:
+    """The junction lanes of a connection, in order (sumolib lanes of ``net``, read with its
+    internal edges): its own via lane, then the lanes that follow it inside the junction (the
+    second part of a left turn behind an internal junction is the via of a connection of the
+    first, or an internal lane it leads to)."""
+    via = []
+    v_id = conn.getViaLaneID()
+    while v_id:
+        vl = net.getLane(v_id)
+        via.append(vl)
+        v_id = ""
+        for o in vl.getOutgoing():
+            if o.getViaLaneID():
+                v_id = o.getViaLaneID()
+                break
+            if o.getToLane().getEdge().getFunction() == "internal":
+                v_id = o.getToLane().getID()
+                break
+    return via
+
+
 def successor_edges(net_file: str | Path) -> dict[str, list[str]]:
     """Edge id -> ids of the normal edges a passenger car can drive to from it (random-walk
     routes). An edge counts only through a connection a passenger car may use: on OSM networks

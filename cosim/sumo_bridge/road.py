@@ -224,7 +224,7 @@ def read_road(net_file: str | Path, lane_index: dict[str, int], edge_code: dict[
     ``lane_speed``, ``lane_length`` (L,) the limits and lengths; ``width`` (m) the cars'
     width (:func:`_crossings`).
     """
-    from cosim.sumo_bridge.geometry import passenger_connection, read_net
+    from cosim.sumo_bridge.geometry import passenger_connection, read_net, via_lanes
 
     net_file = Path(net_file)
     net = read_net(net_file, True)
@@ -248,21 +248,7 @@ def read_road(net_file: str | Path, lane_index: dict[str, int], edge_code: dict[
                 to = c.getToLane()
                 if to.getEdge().getFunction() == "internal" or to.getID() not in lane_index:
                     continue
-                via = []
-                v_id = c.getViaLaneID()
-                while v_id:
-                    vl = net.getLane(v_id)
-                    via.append(vl)
-                    # the next junction lane: the connection's own via (the second part of a
-                    # left turn behind an internal junction) or an internal lane it leads to
-                    v_id = ""
-                    for o in vl.getOutgoing():
-                        if o.getViaLaneID():
-                            v_id = o.getViaLaneID()
-                            break
-                        if o.getToLane().getEdge().getFunction() == "internal":
-                            v_id = o.getToLane().getID()
-                            break
+                via = via_lanes(net, c)
                 node = c.getJunction()
                 nid = node.getID()
                 if nid not in jidx_cache:
