@@ -93,39 +93,30 @@ def assemble_lanes(buf, which, read, start, count, prev_rows, out_rows, out_lane
         li = which[w]
         m0 = m
         if read[w]:
-            r = -1
-            while b < nb:
-                ch = buf[b]
+            r = -1  # the row of the id being read (-1: between ids)
+            while True:
+                ch = buf[b] if b < nb else 124  # (the end of the buffer closes the lane)
                 b += 1
-                if ch == 124:  # '|': the lane's list ends
-                    break
-                if ch == 100:  # 'd': a new id
-                    if r >= 0:
-                        if m >= cap:
-                            return -1, -1
-                        out_rows[m] = r
-                        m += 1
-                    r = 0
-                elif 48 <= ch <= 57:
-                    if r >= 0:
-                        r = r * 10 + (ch - 48)
-                    else:
-                        return -1, -1
-                elif ch == 46 and r >= 0:  # '.': the generation follows
+                if 48 <= ch <= 57:
+                    if r < 0:
+                        return -1, -1  # a digit outside an id's row
+                    r = r * 10 + (ch - 48)
+                    continue
+                if ch != 124 and ch != 100 and not (ch == 46 and r >= 0):  # noqa: SIM109
+                    return -1, -1  # not '|', 'd', or the '.' after a row
+                if r >= 0:  # the id's row ends here
                     if m >= cap:
                         return -1, -1
                     out_rows[m] = r
                     m += 1
                     r = -1
+                if ch == 124:  # '|': the lane's list ends
+                    break
+                if ch == 100:  # 'd': a new id
+                    r = 0
+                else:  # '.': the generation follows, skipped
                     while b < nb and 48 <= buf[b] <= 57:
                         b += 1
-                else:
-                    return -1, -1
-            if r >= 0:
-                if m >= cap:
-                    return -1, -1
-                out_rows[m] = r
-                m += 1
         else:
             c = count[li]
             if m + c > cap:

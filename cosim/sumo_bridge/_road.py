@@ -205,26 +205,27 @@ def road_step(t, active, wrecked, lane, pos, speed, accel, gap, leader_speed, le
         if not active[i] or lane[i] < 0:
             continue
         L = lane[i]
+        # the link whose junction the vehicle's body is in, and its front along that link
+        k = -1
+        front = 0.0
         if lane_internal[L]:
             k = int_link[L]
             if k >= 0:
-                if not wrecked[i]:
-                    occ[k] = True
                 front = link_via_len[k] - int_rest[L] - lane_length[L] + pos[i]
-                jv_link[n_jv] = k
-                jv[0, n_jv] = front
-                jv[1, n_jv] = front - veh_length[i]
-                jv[2, n_jv] = 0.0 if wrecked[i] else speed[i]
-                n_jv += 1
-            continue
-        if pos[i] < veh_length[i] and lane_in0[L + 1] - lane_in0[L] == 1:
+        elif pos[i] < veh_length[i] and lane_in0[L + 1] - lane_in0[L] == 1:
             # its back still in the junction it came through (the only link into its lane)
             k = lane_in[lane_in0[L]]
+            front = link_via_len[k] + pos[i]
+        if k >= 0:
             jv_link[n_jv] = k
-            jv[0, n_jv] = link_via_len[k] + pos[i]
-            jv[1, n_jv] = link_via_len[k] + pos[i] - veh_length[i]
+            jv[0, n_jv] = front
+            jv[1, n_jv] = front - veh_length[i]
             jv[2, n_jv] = 0.0 if wrecked[i] else speed[i]
             n_jv += 1
+        if lane_internal[L]:
+            if k >= 0 and not wrecked[i]:
+                occ[k] = True
+            continue
         if wrecked[i]:
             continue
         e = lane_edge[L]

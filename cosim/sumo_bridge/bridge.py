@@ -190,7 +190,6 @@ class SumoBridge:
         n_l = len(self._lane_ids)
         self._row_bufs = (np.empty(2 * n + 16, np.int64), np.empty(2 * n + 16, np.int64))
         self._buf_i = 0
-        self._fresh_buf = np.empty(2 * n + 16, np.int64)
         self._lane_start = np.zeros(n_l, np.int64)
         self._lane_count = np.zeros(n_l, np.int64)
         self._lanes_bufs = (np.empty(n_l, np.int64), np.empty(n_l, np.int64))
@@ -485,8 +484,8 @@ class SumoBridge:
         if m < 0:
             # ids not of cosim's format, or more listed than the buffer holds (never seen)
             self._cache_ok[:] = False
-            if len(chunks) != which.size:
-                return self._scan(which)
+            if len(chunks) != which.size:  # every lane listed, read from SUMO
+                chunks = [get_ids(lane_ids[li]) for li in which.tolist()]
             row_of = self.row_of
             rows = [row_of[v] for ids in chunks for v in ids]
             lanes = [li for li, ids in zip(which.tolist(), chunks) if ids]
@@ -818,7 +817,7 @@ class SumoBridge:
         # static tables of the network (read once; nothing changes them)
         "lanes", "lane_index", "succ", "_lane_ids", "drive_lanes", "_near", "_every_lane",
         # scratch, and the lane lists of the last read (a loaded state drops them: _cache_ok)
-        "_mark", "_keep", "_row_bufs", "_buf_i", "_fresh_buf", "_lane_start", "_lane_count",
+        "_mark", "_keep", "_row_bufs", "_buf_i", "_lane_start", "_lane_count",
         "_lanes_bufs", "_counts_bufs", "_fronts_buf", "_all_read",
     )
     """What :meth:`snapshot` leaves out of the bridge's ``__dict__`` (everything else, arrays

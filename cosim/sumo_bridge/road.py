@@ -519,10 +519,10 @@ class RoadPerception:
         takes a partner only if it binds more than the leader or obstacle, and only when the
         driver can come down to its speed within the gap at beta. One ``getLaneChangeState``
         per direction and row with a lane end ahead, one neighbour query per blocked change."""
+        if not (self.lane_change_follow or self.lane_change_yield):
+            return  # (lc_gap stays all inf: nothing else writes it)
         gap, vl = self.lc_gap, self.lc_vl
         gap.fill(np.inf)
-        if not (self.lane_change_follow or self.lane_change_yield):
-            return
         b = self.bridge
         st = b.state
         rows = np.flatnonzero(self.end_ahead & st.active & ~st.wrecked)
